@@ -1,0 +1,531 @@
+//! Configuration: the TOML file as written ([`RawConfig`], serde, unknown keys
+//! rejected) and the validated [`Config`] the rest of the program is given.
+//!
+//! Parse, don't validate: every later stage can rely on a `Config` having at least
+//! three distinct sensors, finite coordinates, positive sigmas and a usable frame.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use nalgebra::Vector2;
+use serde::Deserialize;
+
+use crate::geo::{GeoError, UtmFrame};
+use crate::model::SensorIndex;
+
+/// The default configuration compiled into the binary: the Rhine scenario, so that
+/// `beamfix demo` and the tests run without any file.
+pub const EMBEDDED_DEFAULT: &str = include_str!("../config/scenarios/rhine.toml");
+
+/// Top-level keys that belong to a scenario (the simulator) rather than to the
+/// positioning service; a service config ignores them so one file can serve both.
+pub const SCENARIO_KEYS: [&str; 2] = ["simulation", "vessels"];
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("invalid TOML: {0}")]
+    Toml(#[from] toml::de::Error),
+    #[error("need at least {needed} sensors, got {got}")]
+    TooFewSensors { needed: usize, got: usize },
+    #[error("sensor id {id:?} appears twice")]
+    DuplicateSensor { id: String },
+    #[error("sensor {id:?}: {source}")]
+    SensorPosition { id: String, source: GeoError },
+    #[error("{key} must be {requirement}, got {value}")]
+    OutOfRange {
+        key: &'static str,
+        requirement: &'static str,
+        value: f64,
+    },
+    #[error("coordinate frame: {0}")]
+    Frame(#[from] GeoError),
+}
+
+// ---------------------------------------------------------------------------
+// The file as written.
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawConfig {
+    #[serde(default)]
+    pub network: RawNetwork,
+    pub radar: RawRadar,
+    #[serde(default)]
+    pub grouping: RawGrouping,
+    #[serde(default)]
+    pub solver: RawSolver,
+    pub sensors: Vec<RawSensor>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawNetwork {
+    #[serde(default)]
+    pub name: String,
+    /// UTM zone number to use instead of the one containing the sensors' centroid.
+    pub utm_zone: Option<u8>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRadar {
+    /// 1-sigma timing error of one hit, seconds.
+    pub timing_sigma_s: f64,
+    #[serde(default)]
+    pub rotation: Rotation,
+    /// When set, every emitter's rotation period is taken as known and not estimated.
+    pub period_s: Option<f64>,
+    #[serde(default = "default_period_min_s")]
+    pub period_min_s: f64,
+    #[serde(default = "default_period_max_s")]
+    pub period_max_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rotation {
+    /// Seen from above, as nearly every marine radar turns.
+    #[default]
+    Clockwise,
+    Counterclockwise,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawGrouping {
+    /// How many rotations of hits the least-squares solver sees per fix.
+    #[serde(default = "default_window_rotations")]
+    pub window_rotations: u32,
+    /// How far (milliseconds) a hit may arrive behind the newest hit of its emitter.
+    #[serde(default = "default_reorder_window_ms")]
+    pub reorder_window_ms: u64,
+    /// Two hits of one sensor and emitter closer than this are duplicates.
+    #[serde(default = "default_duplicate_window_ms")]
+    pub duplicate_window_ms: u64,
+    /// An emitter with no hit for this long is forgotten.
+    #[serde(default = "default_emitter_timeout_s")]
+    pub emitter_timeout_s: f64,
+}
+
+impl Default for RawGrouping {
+    fn default() -> Self {
+        Self {
+            window_rotations: default_window_rotations(),
+            reorder_window_ms: default_reorder_window_ms(),
+            duplicate_window_ms: default_duplicate_window_ms(),
+            emitter_timeout_s: default_emitter_timeout_s(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSolver {
+    #[serde(default)]
+    pub method: Method,
+    #[serde(default)]
+    pub motion: MotionModel,
+    /// A fix whose DRMS exceeds this is reported as a no-fix, not published.
+    #[serde(default = "default_max_drms_m")]
+    pub max_drms_m: f64,
+    /// A fix whose geometric dilution exceeds this is reported as degenerate.
+    #[serde(default = "default_max_hdop")]
+    pub max_hdop: f64,
+    /// Probability that the residual test flags a window with no bad hit.
+    #[serde(default = "default_integrity_false_alarm")]
+    pub integrity_false_alarm: f64,
+    /// At most this many hits are excluded from one window.
+    #[serde(default = "default_max_exclusions")]
+    pub max_exclusions: u32,
+}
+
+impl Default for RawSolver {
+    fn default() -> Self {
+        Self {
+            method: Method::default(),
+            motion: MotionModel::default(),
+            max_drms_m: default_max_drms_m(),
+            max_hdop: default_max_hdop(),
+            integrity_false_alarm: default_integrity_false_alarm(),
+            max_exclusions: default_max_exclusions(),
+        }
+    }
+}
+
+/// Which estimator turns a window of hits into a fix.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Weighted nonlinear least squares over all hits of the window.
+    #[default]
+    Wls,
+    /// The seed paper's circle intersection and covariance fusion, corrected.
+    Paper,
+}
+
+impl Method {
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Wls => "wls",
+            Self::Paper => "paper",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "wls" => Ok(Self::Wls),
+            "paper" => Ok(Self::Paper),
+            other => Err(format!("unknown method {other:?} (expected wls or paper)")),
+        }
+    }
+}
+
+/// The vessel motion the least-squares solver fits over a window.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionModel {
+    /// Fit a velocity and a rate of turn; keep each only when it is statistically
+    /// significant.
+    #[default]
+    Auto,
+    Static,
+    ConstantVelocity,
+    ConstantTurn,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSensor {
+    pub id: String,
+    pub lat: f64,
+    pub lon: f64,
+    /// Overrides `radar.timing_sigma_s` for this sensor.
+    pub timing_sigma_s: Option<f64>,
+}
+
+fn default_period_min_s() -> f64 {
+    1.0
+}
+fn default_period_max_s() -> f64 {
+    4.0
+}
+fn default_window_rotations() -> u32 {
+    2
+}
+fn default_reorder_window_ms() -> u64 {
+    500
+}
+fn default_duplicate_window_ms() -> u64 {
+    5
+}
+fn default_emitter_timeout_s() -> f64 {
+    60.0
+}
+fn default_max_drms_m() -> f64 {
+    1000.0
+}
+fn default_max_hdop() -> f64 {
+    1000.0
+}
+fn default_integrity_false_alarm() -> f64 {
+    1e-3
+}
+fn default_max_exclusions() -> u32 {
+    2
+}
+
+// ---------------------------------------------------------------------------
+// The validated configuration.
+
+/// The sensor network in the plane frame the solver works in.
+///
+/// Positions are metres east and north of `origin_m` (the UTM coordinates of the
+/// sensors' centroid), which keeps the solver's numbers small and well conditioned.
+#[derive(Debug, Clone)]
+pub struct Network {
+    pub name: String,
+    pub frame: UtmFrame,
+    /// UTM (easting, northing) of the local origin, metres.
+    pub origin_m: Vector2<f64>,
+    pub ids: Vec<String>,
+    pub lat_lon_deg: Vec<(f64, f64)>,
+    /// Sensor positions relative to `origin_m`, metres (east, north).
+    pub positions_m: Vec<Vector2<f64>>,
+    /// Per-sensor 1-sigma timing error, seconds.
+    pub timing_sigma_s: Vec<f64>,
+    index: HashMap<String, SensorIndex>,
+}
+
+impl Network {
+    /// The index of a sensor id, if the network has it.
+    #[must_use]
+    pub fn index_of(&self, id: &str) -> Option<SensorIndex> {
+        self.index.get(id).copied()
+    }
+
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+
+    #[must_use]
+    pub fn id(&self, sensor: SensorIndex) -> &str {
+        &self.ids[sensor.get()]
+    }
+
+    #[must_use]
+    pub fn position(&self, sensor: SensorIndex) -> Vector2<f64> {
+        self.positions_m[sensor.get()]
+    }
+
+    /// Local plane position (metres from the origin) of a geodetic point.
+    pub fn to_local(&self, lat_deg: f64, lon_deg: f64) -> Result<Vector2<f64>, GeoError> {
+        let (e, n) = self.frame.to_plane(lat_deg, lon_deg)?;
+        Ok(Vector2::new(e, n) - self.origin_m)
+    }
+
+    /// UTM easting/northing (metres) of a local plane position.
+    #[must_use]
+    pub fn to_utm(&self, local_m: Vector2<f64>) -> Vector2<f64> {
+        local_m + self.origin_m
+    }
+
+    /// Geodetic (lat, lon) in degrees of a local plane position.
+    pub fn to_geodetic(&self, local_m: Vector2<f64>) -> Result<(f64, f64), GeoError> {
+        let utm = self.to_utm(local_m);
+        self.frame.to_geodetic(utm.x, utm.y)
+    }
+
+    /// Builds a network from sensor ids and geodetic positions, in the zone of
+    /// their centroid (or `zone_override`).
+    pub fn new(
+        name: &str,
+        sensors: &[RawSensor],
+        default_sigma_s: f64,
+        zone_override: Option<u8>,
+    ) -> Result<Self, ConfigError> {
+        if sensors.len() < 3 {
+            return Err(ConfigError::TooFewSensors {
+                needed: 3,
+                got: sensors.len(),
+            });
+        }
+        if sensors.len() > usize::from(u16::MAX) {
+            return Err(ConfigError::OutOfRange {
+                key: "sensors",
+                requirement: "at most 65535 entries",
+                value: sensors.len() as f64,
+            });
+        }
+        let lat_lon_deg: Vec<(f64, f64)> = sensors.iter().map(|s| (s.lat, s.lon)).collect();
+        let mut frame = UtmFrame::for_points(&lat_lon_deg)?;
+        if let Some(number) = zone_override {
+            if !(1..=60).contains(&number) {
+                return Err(ConfigError::OutOfRange {
+                    key: "network.utm_zone",
+                    requirement: "between 1 and 60",
+                    value: f64::from(number),
+                });
+            }
+            let mut zone = frame.zone();
+            zone.number = number;
+            frame = UtmFrame::new(zone);
+        }
+        let mut utm = Vec::with_capacity(sensors.len());
+        let mut index = HashMap::with_capacity(sensors.len());
+        let mut timing_sigma_s = Vec::with_capacity(sensors.len());
+        for (i, s) in sensors.iter().enumerate() {
+            let (e, n) =
+                frame
+                    .to_plane(s.lat, s.lon)
+                    .map_err(|source| ConfigError::SensorPosition {
+                        id: s.id.clone(),
+                        source,
+                    })?;
+            utm.push(Vector2::new(e, n));
+            let idx = SensorIndex(u16::try_from(i).unwrap_or(u16::MAX));
+            if index.insert(s.id.clone(), idx).is_some() {
+                return Err(ConfigError::DuplicateSensor { id: s.id.clone() });
+            }
+            let sigma = s.timing_sigma_s.unwrap_or(default_sigma_s);
+            check_positive("sensors.timing_sigma_s", sigma)?;
+            timing_sigma_s.push(sigma);
+        }
+        let origin_m = utm.iter().fold(Vector2::zeros(), |acc, p| acc + p) / utm.len() as f64;
+        // Round the origin to whole metres so that local coordinates are exact
+        // offsets a person can check by hand.
+        let origin_m = origin_m.map(f64::round);
+        Ok(Self {
+            name: name.to_owned(),
+            frame,
+            origin_m,
+            ids: sensors.iter().map(|s| s.id.clone()).collect(),
+            lat_lon_deg,
+            positions_m: utm.iter().map(|p| p - origin_m).collect(),
+            timing_sigma_s,
+            index,
+        })
+    }
+}
+
+/// Radar assumptions shared by every emitter.
+#[derive(Debug, Clone)]
+pub struct RadarConfig {
+    pub timing_sigma_s: f64,
+    pub rotation: Rotation,
+    pub known_period_s: Option<f64>,
+    pub period_min_s: f64,
+    pub period_max_s: f64,
+}
+
+/// How hits are grouped into windows.
+#[derive(Debug, Clone)]
+pub struct GroupingConfig {
+    pub window_rotations: u32,
+    pub reorder_window_ns: i64,
+    pub duplicate_window_ns: i64,
+    pub emitter_timeout_ns: i64,
+}
+
+/// How windows are solved.
+#[derive(Debug, Clone)]
+pub struct SolverConfig {
+    pub method: Method,
+    pub motion: MotionModel,
+    pub max_drms_m: f64,
+    pub max_hdop: f64,
+    pub integrity_false_alarm: f64,
+    pub max_exclusions: u32,
+}
+
+/// The validated configuration of the positioning core.
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub network: Network,
+    pub radar: RadarConfig,
+    pub grouping: GroupingConfig,
+    pub solver: SolverConfig,
+}
+
+fn check_positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            key,
+            requirement: "a positive finite number",
+            value,
+        })
+    }
+}
+
+impl Config {
+    /// Reads and validates a config (or scenario) file.
+    pub fn from_path(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text)
+    }
+
+    /// The embedded default (the Rhine scenario's network).
+    pub fn embedded_default() -> Result<Self, ConfigError> {
+        Self::from_toml(EMBEDDED_DEFAULT)
+    }
+
+    /// Parses and validates TOML text; scenario-only tables are ignored.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = toml::from_str(text)?;
+        for key in SCENARIO_KEYS {
+            table.remove(key);
+        }
+        let raw: RawConfig = toml::Value::Table(table).try_into()?;
+        Self::validate(raw)
+    }
+
+    /// Turns a parsed file into a validated config.
+    pub fn validate(raw: RawConfig) -> Result<Self, ConfigError> {
+        let r = &raw.radar;
+        check_positive("radar.timing_sigma_s", r.timing_sigma_s)?;
+        check_positive("radar.period_min_s", r.period_min_s)?;
+        check_positive("radar.period_max_s", r.period_max_s)?;
+        if r.period_max_s <= r.period_min_s {
+            return Err(ConfigError::OutOfRange {
+                key: "radar.period_max_s",
+                requirement: "greater than radar.period_min_s",
+                value: r.period_max_s,
+            });
+        }
+        if let Some(p) = r.period_s {
+            check_positive("radar.period_s", p)?;
+        }
+        let g = &raw.grouping;
+        if !(1..=8).contains(&g.window_rotations) {
+            return Err(ConfigError::OutOfRange {
+                key: "grouping.window_rotations",
+                requirement: "between 1 and 8",
+                value: f64::from(g.window_rotations),
+            });
+        }
+        check_positive("grouping.emitter_timeout_s", g.emitter_timeout_s)?;
+        let s = &raw.solver;
+        check_positive("solver.max_drms_m", s.max_drms_m)?;
+        check_positive("solver.max_hdop", s.max_hdop)?;
+        if !(s.integrity_false_alarm > 0.0 && s.integrity_false_alarm < 0.5) {
+            return Err(ConfigError::OutOfRange {
+                key: "solver.integrity_false_alarm",
+                requirement: "a probability in (0, 0.5)",
+                value: s.integrity_false_alarm,
+            });
+        }
+        let network = Network::new(
+            &raw.network.name,
+            &raw.sensors,
+            r.timing_sigma_s,
+            raw.network.utm_zone,
+        )?;
+        Ok(Self {
+            network,
+            radar: RadarConfig {
+                timing_sigma_s: r.timing_sigma_s,
+                rotation: r.rotation,
+                known_period_s: r.period_s,
+                period_min_s: r.period_min_s,
+                period_max_s: r.period_max_s,
+            },
+            grouping: GroupingConfig {
+                window_rotations: g.window_rotations,
+                reorder_window_ns: ms_to_ns(g.reorder_window_ms),
+                duplicate_window_ns: ms_to_ns(g.duplicate_window_ms),
+                emitter_timeout_ns: (g.emitter_timeout_s * 1e9) as i64,
+            },
+            solver: SolverConfig {
+                method: s.method,
+                motion: s.motion,
+                max_drms_m: s.max_drms_m,
+                max_hdop: s.max_hdop,
+                integrity_false_alarm: s.integrity_false_alarm,
+                max_exclusions: s.max_exclusions,
+            },
+        })
+    }
+}
+
+fn ms_to_ns(ms: u64) -> i64 {
+    i64::try_from(ms.saturating_mul(1_000_000)).unwrap_or(i64::MAX)
+}

@@ -1,0 +1,42 @@
+//! beamfix: GNSS-independent vessel positioning from the instants at which a
+//! vessel's rotating radar beam passes shore sensors (MRDs).
+//!
+//! # Code map
+//!
+//! Read in this order; each module's first line says what it is for.
+//!
+//! - [`model`]: the shared vocabulary (sensor indices, emitter ids, hits).
+//! - [`config`]: the TOML file -> a validated [`config::Config`] (sensor network
+//!   in a local UTM-based plane frame, radar, grouping and solver settings).
+//! - [`geo`]: WGS84 <-> UTM, through `proj4rs`.
+//! - [`wire`]: NDJSON bytes -> [`model::Hit`]s.
+//! - [`sweep`]: per-emitter grouping of hits into windows, online period estimate.
+//! - [`solver`]: the paper's method, weighted least squares, Cramér–Rao bound.
+//! - [`pipeline`]: grouping + solving as one state machine (hits in, fixes out).
+//! - [`sim`]: the forward model: scenario files, vessel tracks, hit streams, truth.
+//! - [`records`]: the JSON records beamfix writes (fix, no-fix, truth): the only
+//!   place output serialisation lives.
+//! - [`evaluate`]: the accuracy benchmark (Monte Carlo against the bound).
+//! - [`cli`]: the commands (`simulate`, `locate`, `bench`), the only file I/O.
+//!
+//! # Architecture invariants
+//!
+//! - The core (`model`, `config` once parsed, `wire`, `sweep`, `solver`,
+//!   `pipeline`, `sim`, `evaluate`) does no I/O, reads no clock and does not depend
+//!   on tokio: time is the hits' own, passed in.
+//! - Degenerate geometry is a value ([`solver::SolveError`]), never NaN, infinity or
+//!   a panic.
+//! - Every rejected input has a reason with a fixed label, for counting.
+//! - Units are in names: `_m`, `_s`, `_ns`, `_deg`, `_mps`.
+
+pub mod cli;
+pub mod config;
+pub mod evaluate;
+pub mod geo;
+pub mod model;
+pub mod pipeline;
+pub mod records;
+pub mod sim;
+pub mod solver;
+pub mod sweep;
+pub mod wire;

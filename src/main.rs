@@ -1,0 +1,39 @@
+//! The `beamfix` binary: parse the command line, set up logging, run a command,
+//! map failure to a non-zero exit code.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use beamfix::cli::{self, BenchCommand, Cli, Command};
+
+fn init_tracing(json: bool) {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("BEAMFIX_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    if json {
+        builder.json().init();
+    } else {
+        builder.init();
+    }
+}
+
+fn main() -> ExitCode {
+    let args = Cli::parse();
+    init_tracing(args.log_json);
+    let result = match &args.command {
+        Command::Simulate(a) => cli::simulate(a),
+        Command::Locate(a) => cli::locate(a),
+        Command::Bench(BenchCommand::Accuracy(a)) => beamfix::evaluate::run_accuracy(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,66 @@
+//! The shared vocabulary of the core: sensors, emitters, hits and the indices that
+//! tie them together. No logic beyond construction, no serialisation.
+
+use std::fmt;
+use std::sync::Arc;
+
+/// Index of a sensor in the network's [`crate::config::Network`]; cheap to copy and
+/// compare, so the hot path never touches sensor id strings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct SensorIndex(pub u16);
+
+impl SensorIndex {
+    /// The index as a `usize`, for slice indexing.
+    #[must_use]
+    pub fn get(self) -> usize {
+        usize::from(self.0)
+    }
+}
+
+/// A radar transmitter's identity as the MRDs characterise it (for example
+/// `E-244690000`). Interned: clones share one allocation.
+#[derive(Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct EmitterId(Arc<str>);
+
+impl EmitterId {
+    /// Wraps an id string.
+    #[must_use]
+    pub fn new(id: &str) -> Self {
+        Self(Arc::from(id))
+    }
+
+    /// The id as text.
+    #[must_use]
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl fmt::Debug for EmitterId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:?}", &*self.0)
+    }
+}
+
+impl fmt::Display for EmitterId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// One beam hit: sensor `sensor` saw the beam of `emitter` peak at `t_ns`
+/// (nanoseconds since the Unix epoch, UTC, on the sensor's clock).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hit {
+    pub sensor: SensorIndex,
+    pub emitter: EmitterId,
+    pub t_ns: i64,
+    /// Per-sensor message counter, when the sensor sends one.
+    pub seq: Option<u64>,
+    /// Received signal strength, when the sensor reports it.
+    pub rssi_dbm: Option<f32>,
+}
+
+/// Nanoseconds per second, for the one conversion between the integer wire time and
+/// the floating-point seconds the solver works in.
+pub const NS_PER_S: f64 = 1e9;

@@ -1,0 +1,233 @@
+//! The positioning core as one pure state machine: hits in, fixes and explained
+//! no-fixes out. `beamfix locate` drives it from a file, the daemon from sockets;
+//! both call exactly this code.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use nalgebra::Vector2;
+
+use crate::config::{Config, Method};
+use crate::model::{EmitterId, Hit, SensorIndex, NS_PER_S};
+use crate::solver::{self, Hint, Observation, Solution, SolveError, Window};
+use crate::sweep::{Grouped, Grouper, Pending, Rejection, StoredHit};
+
+/// A published position.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fix {
+    pub emitter: EmitterId,
+    /// The instant the position refers to, ns since the Unix epoch.
+    pub t_ns: i64,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub utm_zone: Arc<str>,
+    pub easting_m: f64,
+    pub northing_m: f64,
+    pub solution: Solution,
+    /// Distinct sensors whose hits the fix used, in time order of first use.
+    pub sensors: Vec<SensorIndex>,
+    /// Hits the integrity test excluded.
+    pub excluded: Vec<StoredHit>,
+    /// Hits the fix used.
+    pub hits_used: usize,
+}
+
+/// A window that gave no position, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoFix {
+    pub emitter: EmitterId,
+    pub t_ns: i64,
+    pub error: SolveError,
+    pub sensors: Vec<SensorIndex>,
+}
+
+/// What one hit led to.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    Fix(Fix),
+    NoFix(NoFix),
+    /// Accepted; no window completed (and why).
+    Pending(Pending),
+}
+
+/// The previous fix of an emitter, the next window's starting point.
+#[derive(Debug, Clone, Copy)]
+struct LastFix {
+    t_ns: i64,
+    position_m: Vector2<f64>,
+    velocity_mps: Vector2<f64>,
+}
+
+/// Grouping plus solving, per emitter.
+#[derive(Debug)]
+pub struct Pipeline {
+    config: Config,
+    method: Method,
+    grouper: Grouper,
+    last_fix: HashMap<EmitterId, LastFix>,
+    utm_zone: Arc<str>,
+    obs: Vec<Observation>,
+    scratch: Vec<Observation>,
+}
+
+impl Pipeline {
+    /// A pipeline for `config`, solving with `method` (normally `config.solver.method`).
+    #[must_use]
+    pub fn new(config: Config, method: Method) -> Self {
+        let centre_lat = config
+            .network
+            .to_geodetic(Vector2::zeros())
+            .map_or(f64::NAN, |(lat, _)| lat);
+        let utm_zone = Arc::from(config.network.frame.zone_label(centre_lat));
+        Self {
+            grouper: Grouper::new(config.grouping.clone(), config.radar.clone()),
+            method,
+            config,
+            last_fix: HashMap::new(),
+            utm_zone,
+            obs: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    #[must_use]
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The observations of the most recently solved window (times relative to its
+    /// fix's `t_ns`), for diagnostics and for the bound of that window.
+    #[must_use]
+    pub fn last_window(&self) -> &[Observation] {
+        &self.obs
+    }
+
+    /// Emitters currently tracked by the grouping stage.
+    #[must_use]
+    pub fn emitters(&self) -> usize {
+        self.grouper.emitters()
+    }
+
+    /// Forgets emitters silent since `now_ns - emitter_timeout`; returns how many.
+    pub fn expire(&mut self, now_ns: i64) -> usize {
+        let n = self.grouper.expire(now_ns);
+        if n > 0 {
+            let timeout = self.config.grouping.emitter_timeout_ns;
+            self.last_fix
+                .retain(|_, f| now_ns.saturating_sub(f.t_ns) <= 2 * timeout);
+        }
+        n
+    }
+
+    /// Feeds one hit.
+    pub fn push(&mut self, hit: &Hit) -> Result<Output, Rejection> {
+        let view = match self.grouper.push(hit)? {
+            Grouped::Pending(p) => return Ok(Output::Pending(p)),
+            Grouped::Window(view) => view,
+        };
+        let net = &self.config.network;
+        let hits = view.hits;
+        let reference = match self.method {
+            Method::Wls => hits,
+            Method::Paper => &hits[view.sweep_start..],
+        };
+        let t_ref_ns = mean_ns(reference);
+        self.obs.clear();
+        self.obs.extend(hits.iter().map(|h| Observation {
+            sensor: h.sensor,
+            pos_m: net.position(h.sensor),
+            t_s: (h.t_ns - t_ref_ns) as f64 / NS_PER_S,
+            sigma_s: net.timing_sigma_s[h.sensor.get()],
+        }));
+        let hint = self.last_fix.get(&view.emitter).and_then(|f| {
+            let dt_s = (t_ref_ns - f.t_ns) as f64 / NS_PER_S;
+            (dt_s.abs() < 3.0 * view.period_s).then(|| Hint {
+                position_m: f.position_m + f.velocity_mps * dt_s,
+                velocity_mps: f.velocity_mps,
+            })
+        });
+        let window = Window {
+            obs: &self.obs,
+            sweep_start: view.sweep_start,
+            period_s: view.period_s,
+            period_known: view.period_known,
+            hint,
+        };
+        let emitter = view.emitter;
+        let result = solver::solve(
+            &window,
+            self.method,
+            self.config.radar.rotation,
+            &self.config.solver,
+            &mut self.scratch,
+        );
+        let sensors_of = |used: &dyn Fn(usize) -> bool| {
+            let mut s: Vec<SensorIndex> = Vec::with_capacity(hits.len());
+            for (i, h) in hits.iter().enumerate() {
+                if used(i) && !s.contains(&h.sensor) {
+                    s.push(h.sensor);
+                }
+            }
+            s
+        };
+        match result {
+            Ok(solution) => {
+                let (lat_deg, lon_deg) = net
+                    .to_geodetic(solution.position_m)
+                    .map_err(|_| ())
+                    .unwrap_or((f64::NAN, f64::NAN));
+                if !lat_deg.is_finite() {
+                    // A position outside the frame's domain is no position.
+                    return Ok(Output::NoFix(NoFix {
+                        emitter,
+                        t_ns: t_ref_ns,
+                        error: SolveError::DegenerateGeometry { hdop: f64::MAX },
+                        sensors: sensors_of(&|_| true),
+                    }));
+                }
+                let utm = net.to_utm(solution.position_m);
+                self.last_fix.insert(
+                    emitter.clone(),
+                    LastFix {
+                        t_ns: t_ref_ns,
+                        position_m: solution.position_m,
+                        velocity_mps: solution.velocity.map_or(Vector2::zeros(), |(v, _)| v),
+                    },
+                );
+                let sensors = sensors_of(&|i| solution.uses(i));
+                let excluded = solution.excluded.iter().map(|&i| hits[i]).collect();
+                let hits_used = (0..hits.len()).filter(|&i| solution.uses(i)).count();
+                Ok(Output::Fix(Fix {
+                    emitter,
+                    t_ns: t_ref_ns,
+                    lat_deg,
+                    lon_deg,
+                    utm_zone: self.utm_zone.clone(),
+                    easting_m: utm.x,
+                    northing_m: utm.y,
+                    solution,
+                    sensors,
+                    excluded,
+                    hits_used,
+                }))
+            }
+            Err(error) => Ok(Output::NoFix(NoFix {
+                emitter,
+                t_ns: t_ref_ns,
+                error,
+                sensors: sensors_of(&|_| true),
+            })),
+        }
+    }
+}
+
+/// Mean instant of hits, exact in integer nanoseconds (no float rounding of epoch
+/// times).
+fn mean_ns(hits: &[StoredHit]) -> i64 {
+    let Some(first) = hits.first() else {
+        return 0;
+    };
+    let n = hits.len() as i64;
+    let sum: i64 = hits.iter().map(|h| h.t_ns - first.t_ns).sum();
+    first.t_ns + sum.div_euclid(n)
+}

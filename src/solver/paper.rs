@@ -1,0 +1,180 @@
+//! The seed paper's method with the corrections of `shared/method-notes.md` §2:
+//! circumambient circles from swept angles, the fix as the second intersection of
+//! two circles sharing a sensor, per-pair ellipses and their covariance fusion.
+//!
+//! Deviations from the printed text, each re-derived (see docs/method.md):
+//! - radius `r = d / (2|sin a|)` (the printed `cos(8 pi tau / P)` is a typo);
+//! - signed centre `c = m + (d/2) cot(a) n_R` for a clockwise beam in (E, N); the
+//!   printed rotation matrix picks the mirror circle;
+//! - the pair ellipse has its narrow axis along the radial line (fix to centre), with
+//!   1-sigma `delta_n = rho_i rho_j / d * 2 pi sigma_tau / P`, and the wide axis `r`
+//!   along the tangent (the printed axes are swapped);
+//! - `sigma_tau = sqrt(sigma_i^2 + sigma_j^2)` as an operational 1-sigma in place of
+//!   the realised error against ground truth;
+//! - the error figure is `DRMS = sqrt(sigma_xx + sigma_yy)`.
+//!
+//! For more than three sensors the paper gives no combination rule. Here: every
+//! trio of consecutive hits in the newest rotation (cyclically, `n` trios for `n`
+//! sensors) gives a fix with the fused covariance `(U_ij^-1 + U_jk^-1)^-1`; the trio
+//! fixes are combined by their information-weighted mean, and the combined
+//! covariance is the inverse of the summed information. Like the paper's own fusion,
+//! this treats correlated pairs and trios as independent, so its ellipses are
+//! optimistic; the accuracy benchmark reports by how much.
+
+use std::f64::consts::TAU;
+
+use nalgebra::{Matrix2, Vector2};
+
+use super::geometry::{is_proper_angle, swept_angle};
+use super::{
+    bearing_error_scale_m, check_limits, distinct_sensors, drms, period_from_window, FitMotion,
+    Observation, Solution, SolveError, Window,
+};
+use crate::config::{Method, SolverConfig};
+
+/// Swept angles closer than this to 0 or pi (radians) give no usable circle.
+const MIN_ANGLE_RAD: f64 = 1e-6;
+
+/// A circle through two sensors on which a clockwise beam sweeps `alpha` between
+/// them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Circle {
+    pub centre_m: Vector2<f64>,
+    pub radius_m: f64,
+}
+
+/// The circumambient circle of sensors `a` and `b` for the oriented swept angle
+/// `alpha` in (0, 2 pi): the vessel lies on it, to the right of the chord a -> b
+/// when `alpha < pi` and to the left otherwise.
+#[must_use]
+pub fn circle(a: Vector2<f64>, b: Vector2<f64>, alpha: f64) -> Option<Circle> {
+    if !is_proper_angle(alpha, MIN_ANGLE_RAD) {
+        return None;
+    }
+    let chord = b - a;
+    let d = chord.norm();
+    if d <= 0.0 {
+        return None;
+    }
+    let right = Vector2::new(chord.y, -chord.x) / d;
+    let (s, c) = alpha.sin_cos();
+    let centre = 0.5 * (a + b) + (0.5 * d * c / s) * right;
+    Some(Circle {
+        centre_m: centre,
+        radius_m: d / (2.0 * s.abs()),
+    })
+}
+
+/// The second intersection of two circles that both pass through `shared`: the
+/// reflection of `shared` across the line through the centres. `None` when the
+/// circles (nearly) coincide or touch only at `shared`.
+#[must_use]
+pub fn second_intersection(c1: &Circle, c2: &Circle, shared: Vector2<f64>) -> Option<Vector2<f64>> {
+    let axis = c2.centre_m - c1.centre_m;
+    let len = axis.norm();
+    let scale = c1.radius_m.max(c2.radius_m);
+    if !(len > 1e-9 * scale) {
+        return None;
+    }
+    let e = axis / len;
+    let w = shared - c1.centre_m;
+    let v = c1.centre_m + 2.0 * w.dot(&e) * e - w;
+    // Tangent circles meet only at the shared sensor.
+    if (v - shared).norm() <= 1e-9 * scale || !v.x.is_finite() || !v.y.is_finite() {
+        return None;
+    }
+    Some(v)
+}
+
+/// The corrected per-pair covariance (m^2) at fix `v` for the circle through `a`
+/// and `b`: 1-sigma `delta_n` along the radial line, the radius along the tangent.
+#[must_use]
+pub fn pair_covariance(
+    a: Vector2<f64>,
+    b: Vector2<f64>,
+    circle: &Circle,
+    v: Vector2<f64>,
+    sigma_tau_s: f64,
+    period_s: f64,
+) -> Matrix2<f64> {
+    let d = (b - a).norm();
+    let delta_n = (a - v).norm() * (b - v).norm() / d * TAU * sigma_tau_s / period_s;
+    let radial = v - circle.centre_m;
+    let n = radial / radial.norm();
+    let t = Vector2::new(-n.y, n.x);
+    delta_n * delta_n * n * n.transpose() + circle.radius_m * circle.radius_m * t * t.transpose()
+}
+
+/// One trio's fix and fused covariance, or `None` for a degenerate trio.
+#[must_use]
+pub fn trio_fix(
+    i: &Observation,
+    j: &Observation,
+    k: &Observation,
+    period_s: f64,
+) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+    let c_ij = circle(i.pos_m, j.pos_m, swept_angle(j.t_s - i.t_s, period_s))?;
+    let c_jk = circle(j.pos_m, k.pos_m, swept_angle(k.t_s - j.t_s, period_s))?;
+    let v = second_intersection(&c_ij, &c_jk, j.pos_m)?;
+    let s_ij = i.sigma_s.hypot(j.sigma_s);
+    let s_jk = j.sigma_s.hypot(k.sigma_s);
+    let u_ij = pair_covariance(i.pos_m, j.pos_m, &c_ij, v, s_ij, period_s);
+    let u_jk = pair_covariance(j.pos_m, k.pos_m, &c_jk, v, s_jk, period_s);
+    // Product of Gaussians: (U_ij^-1 + U_jk^-1)^-1, as the corrected fusion rule.
+    let info = u_ij.try_inverse()? + u_jk.try_inverse()?;
+    Some((v, info))
+}
+
+/// The paper's method over the newest rotation of the window.
+pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveError> {
+    let sweep = window.sweep();
+    let got = distinct_sensors(sweep);
+    if got < 3 || sweep.len() < 3 {
+        return Err(SolveError::TooFewSensors { needed: 3, got });
+    }
+    let period_s = if window.period_known {
+        window.period_s
+    } else {
+        period_from_window(window.obs, window.period_s)
+    };
+    let n = sweep.len();
+    let trios = if n == 3 { 1 } else { n };
+    let mut info_sum = Matrix2::zeros();
+    let mut weighted = Vector2::zeros();
+    let mut good = 0;
+    for a in 0..trios {
+        let (i, j, k) = (&sweep[a], &sweep[(a + 1) % n], &sweep[(a + 2) % n]);
+        if let Some((v, info)) = trio_fix(i, j, k, period_s) {
+            if info.iter().all(|x| x.is_finite()) {
+                info_sum += info;
+                weighted += info * v;
+                good += 1;
+            }
+        }
+    }
+    if good == 0 {
+        return Err(SolveError::DegenerateGeometry { hdop: f64::MAX });
+    }
+    let cov = info_sum
+        .try_inverse()
+        .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
+    let position = cov * weighted;
+    let d = drms(&cov);
+    let hdop = d / bearing_error_scale_m(sweep, position, period_s);
+    check_limits(d, hdop, cfg)?;
+    Ok(Solution {
+        method: Method::Paper,
+        motion: FitMotion::Snapshot,
+        position_m: position,
+        covariance_m2: cov,
+        velocity: None,
+        period_s,
+        period_sigma_s: None,
+        hdop,
+        chi2: None,
+        dof: 0,
+        used: window.sweep_start..window.obs.len(),
+        excluded: Vec::new(),
+        iterations: 0,
+    })
+}

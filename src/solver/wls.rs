@@ -1,0 +1,685 @@
+//! Weighted nonlinear least squares over every hit of a window, and the
+//! Cramér–Rao bound of the same model.
+//!
+//! Hit-time model (method notes §1, §3): hit `i` of sensor `s_i` is
+//! `t_i = t_N + P (beta_i(p(t_i)) / 2 pi + k_i) + noise`, with `beta_i` the bearing
+//! of the sensor from the vessel (clockwise from north), `t_N` an instant the beam
+//! points north, `P` the effective rotation period (antenna plus the vessel's turn
+//! rate) and `k_i` the rotation number, chosen per hit so that the residual is
+//! wrapped into one period. The vessel is static (`p(t) = p`) or moves at a
+//! constant velocity (`p(t) = p + v t`, `t` relative to the reference instant).
+//!
+//! Unknowns: `x, y` (m), optionally `vx, vy` (m/s), `t_N` (s) and, unless known,
+//! `P` (s). Levenberg–Marquardt on the Gauss–Newton normal equations; covariance
+//! `(J^T W J)^-1`; integrity by a chi-square test on the residuals with exclusion
+//! of the hit of largest studentised residual.
+
+use std::f64::consts::TAU;
+
+use nalgebra::{Cholesky, Matrix2, SMatrix, SVector, Vector2};
+
+use super::geometry::{bearing, chi2_upper_quantile, wrap_centered};
+use super::{
+    bearing_error_scale_m, check_limits, distinct_sensors, drms, paper, period_from_window,
+    FitMotion, Hint, Observation, Solution, SolveError, Window,
+};
+use crate::config::{Method, MotionModel, SolverConfig};
+use crate::sim::SPEED_OF_LIGHT_MPS;
+
+/// Parameter count of the most general model.
+const NP: usize = 7;
+type Vec6 = SVector<f64, NP>;
+type Mat6 = SMatrix<f64, NP, NP>;
+
+const IX: usize = 0;
+const IY: usize = 1;
+const IVX: usize = 2;
+const IVY: usize = 3;
+const ITN: usize = 4;
+const IP: usize = 5;
+const IR: usize = 6;
+
+/// Iteration cap of one fit; a warm start converges in two or three.
+const MAX_ITERATIONS: u32 = 30;
+/// A step shorter than this (metres) ends the iteration.
+const POSITION_TOLERANCE_M: f64 = 1e-8;
+/// Residuals at the start beyond this share of a period (and beyond
+/// `GROSS_OUTLIER_SIGMAS`) mark a hit as a gross outlier.
+const GROSS_OUTLIER_SHARE: f64 = 0.02;
+const GROSS_OUTLIER_SIGMAS: f64 = 50.0;
+/// Turn-rate significance test: chi-square(1) upper quantile at 1 %.
+const TURN_SIGNIFICANCE_CHI2: f64 = 6.634_896_601_021_214;
+/// Velocity-significance test: chi-square(2) upper quantile at 1 %.
+const VELOCITY_SIGNIFICANCE_CHI2: f64 = 9.210_340_371_976_18;
+
+/// Which parameters a fit estimates; the rest are held at their start values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Model {
+    pub motion: FitMotion,
+    pub period_known: bool,
+}
+
+impl Model {
+    fn active(self) -> [bool; NP] {
+        let moving = matches!(
+            self.motion,
+            FitMotion::ConstantVelocity | FitMotion::ConstantTurn
+        );
+        let turn = self.motion == FitMotion::ConstantTurn;
+        [true, true, moving, moving, true, !self.period_known, turn]
+    }
+
+    /// Number of estimated parameters.
+    #[must_use]
+    pub fn unknowns(self) -> usize {
+        self.active().iter().filter(|a| **a).count()
+    }
+}
+
+/// The result of one converged fit.
+#[derive(Debug, Clone)]
+struct Fit {
+    theta: Vec6,
+    /// Inverse of the normal matrix (inactive parameters have zero variance).
+    cov: Mat6,
+    chi2: f64,
+    iterations: u32,
+}
+
+/// Residual (seconds) and gradient of the predicted hit time for one observation.
+///
+/// The vessel is at `q(t) = p + v t + r J v t^2 / 2` (`J` turns a vector a quarter
+/// turn clockwise, `r` is the rate of turn, clockwise positive); the hit is logged
+/// one propagation delay after the beam points at the sensor.
+#[inline]
+fn residual_and_gradient(o: &Observation, theta: &Vec6) -> (f64, [f64; NP]) {
+    let t = o.t_s;
+    let (p, tn, r) = (theta[IP], theta[ITN], theta[IR]);
+    let (vx, vy) = (theta[IVX], theta[IVY]);
+    let half_t2 = 0.5 * t * t;
+    let qx = theta[IX] + vx * t + r * vy * half_t2;
+    let qy = theta[IY] + vy * t - r * vx * half_t2;
+    let dx = o.pos_m.x - qx;
+    let dy = o.pos_m.y - qy;
+    // A vessel on top of a sensor sees no bearing; keep the gradient finite.
+    let rho2 = (dx * dx + dy * dy).max(1e-6);
+    let u = dx.atan2(dy) / TAU;
+    let delay = rho2.sqrt() / SPEED_OF_LIGHT_MPS;
+    let pred0 = tn + p * u + delay;
+    let k = ((t - pred0) / p).round();
+    let resid = t - (pred0 + k * p);
+    let c = p / (TAU * rho2);
+    let (gx, gy) = (-c * dy, c * dx);
+    (
+        resid,
+        [
+            gx,
+            gy,
+            gx * t - gy * r * half_t2,
+            gx * r * half_t2 + gy * t,
+            1.0,
+            u + k,
+            (gx * vy - gy * vx) * half_t2,
+        ],
+    )
+}
+
+/// Cost, normal matrix and right-hand side at `theta`, over the non-excluded hits.
+fn evaluate(
+    obs: &[Observation],
+    excluded: &[usize],
+    theta: &Vec6,
+    active: [bool; NP],
+) -> (f64, Mat6, Vec6) {
+    let mut cost = 0.0;
+    let mut n = Mat6::zeros();
+    let mut rhs = Vec6::zeros();
+    for (i, o) in obs.iter().enumerate() {
+        if !excluded.is_empty() && excluded.contains(&i) {
+            continue;
+        }
+        let (r, mut g) = residual_and_gradient(o, theta);
+        for (a, on) in active.iter().enumerate() {
+            if !on {
+                g[a] = 0.0;
+            }
+        }
+        let w = 1.0 / (o.sigma_s * o.sigma_s);
+        cost += w * r * r;
+        for a in 0..NP {
+            let wa = w * g[a];
+            rhs[a] += wa * r;
+            for b in a..NP {
+                n[(a, b)] += wa * g[b];
+            }
+        }
+    }
+    for a in 0..NP {
+        if active[a] {
+            for b in 0..a {
+                n[(a, b)] = n[(b, a)];
+            }
+        } else {
+            n[(a, a)] = 1.0;
+        }
+    }
+    (cost, n, rhs)
+}
+
+/// The beam-north instant that best fits the rest of `theta`: the circular mean of
+/// the residuals with `t_N = 0`, centred on zero.
+fn phase_for(obs: &[Observation], theta: &Vec6) -> f64 {
+    let mut th = *theta;
+    th[ITN] = 0.0;
+    let p = th[IP];
+    let (mut s, mut c) = (0.0, 0.0);
+    for o in obs {
+        let (r, _) = residual_and_gradient(o, &th);
+        let (sin, cos) = (TAU * r / p).sin_cos();
+        s += sin;
+        c += cos;
+    }
+    wrap_centered(p * s.atan2(c) / TAU, p)
+}
+
+/// Levenberg–Marquardt from `theta`.
+fn fit(
+    obs: &[Observation],
+    excluded: &[usize],
+    mut theta: Vec6,
+    model: Model,
+) -> Result<Fit, SolveError> {
+    let active = model.active();
+    let (mut cost, mut normal, mut rhs) = evaluate(obs, excluded, &theta, active);
+    let mut lambda = 0.0_f64;
+    let mut iterations = 0;
+    let mut converged = false;
+    while iterations < MAX_ITERATIONS {
+        iterations += 1;
+        let mut a = normal;
+        if lambda > 0.0 {
+            for i in 0..NP {
+                if active[i] {
+                    a[(i, i)] *= 1.0 + lambda;
+                }
+            }
+        }
+        let Some(chol) = Cholesky::new(a) else {
+            if lambda == 0.0 {
+                lambda = 1e-9;
+                continue;
+            }
+            return Err(SolveError::DegenerateGeometry { hdop: f64::MAX });
+        };
+        let delta = chol.solve(&rhs);
+        let mut candidate = theta + delta;
+        candidate[ITN] = wrap_centered(candidate[ITN], candidate[IP]);
+        let step_m = delta[IX].hypot(delta[IY]);
+        let (c2, n2, r2) = evaluate(obs, excluded, &candidate, active);
+        if c2.is_finite() && c2 <= cost * (1.0 + 1e-12) + 1e-300 {
+            theta = candidate;
+            cost = c2;
+            normal = n2;
+            rhs = r2;
+            lambda = if lambda > 1e-6 { lambda * 0.1 } else { 0.0 };
+            if step_m < POSITION_TOLERANCE_M {
+                converged = true;
+                break;
+            }
+        } else {
+            if step_m < POSITION_TOLERANCE_M {
+                // No downhill step left: we are at the minimum to rounding.
+                converged = true;
+                break;
+            }
+            lambda = if lambda == 0.0 { 1e-4 } else { lambda * 10.0 };
+            if lambda > 1e12 {
+                break;
+            }
+        }
+    }
+    if !converged {
+        return Err(SolveError::NoConvergence { iterations });
+    }
+    let cov = Cholesky::new(normal)
+        .map(|c| c.inverse())
+        .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
+    let mut cov = cov;
+    for (i, on) in active.iter().enumerate() {
+        if !on {
+            cov[(i, i)] = 0.0;
+        }
+    }
+    Ok(Fit {
+        theta,
+        cov,
+        chi2: cost,
+        iterations,
+    })
+}
+
+fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) -> Vec6 {
+    Vec6::from([
+        position.x, position.y, velocity.x, velocity.y, 0.0, period_s, 0.0,
+    ])
+}
+
+/// The starting point: the candidate (hint, or a closed-form trio of the newest
+/// rotation) whose phase-matched residual cost over all hits is smallest.
+fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Vec6> {
+    let obs = window.obs;
+    let active = model.active();
+    let mut best: Option<(f64, Vec6)> = None;
+    let mut consider = |pos: Vector2<f64>, vel: Vector2<f64>| {
+        let mut theta = start_theta(pos, vel, period_s);
+        theta[ITN] = phase_for(obs, &theta);
+        let (cost, _, _) = evaluate(obs, &[], &theta, active);
+        if cost.is_finite() && best.as_ref().is_none_or(|(c, _)| cost < *c) {
+            best = Some((cost, theta));
+        }
+    };
+    if let Some(Hint {
+        position_m,
+        velocity_mps,
+    }) = window.hint
+    {
+        consider(position_m, velocity_mps);
+    }
+    let sweep = window.sweep();
+    let n = sweep.len();
+    if n >= 3 {
+        // Trios spread evenly through the rotation see the vessel from the widest
+        // angles; two of them are tried, more only when both fail.
+        let third = n / 3;
+        let mut tried = 0;
+        for start in 0..n {
+            let (i, j, k) = (start, (start + third) % n, (start + 2 * third) % n);
+            if let Some((v, _)) = paper::trio_fix(&sweep[i], &sweep[j], &sweep[k], period_s) {
+                consider(v, Vector2::zeros());
+                tried += 1;
+                if tried == 2 {
+                    break;
+                }
+            }
+        }
+    }
+    best.map(|(_, theta)| theta)
+}
+
+/// Exhaustive restarts from every trio of the newest rotation, for windows whose
+/// first fit failed: the slow path, taken rarely.
+fn restart_candidates(window: &Window<'_>, period_s: f64) -> Vec<Vec6> {
+    let sweep = window.sweep();
+    let n = sweep.len();
+    let mut out = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            for k in j + 1..n {
+                if let Some((v, _)) = paper::trio_fix(&sweep[i], &sweep[j], &sweep[k], period_s) {
+                    let mut theta = start_theta(v, Vector2::zeros(), period_s);
+                    theta[ITN] = phase_for(window.obs, &theta);
+                    out.push(theta);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Studentised squared residual of every used hit; the largest is the suspect.
+fn worst_hit(obs: &[Observation], excluded: &[usize], fit: &Fit, model: Model) -> Option<usize> {
+    let active = model.active();
+    let mut worst: Option<(f64, usize)> = None;
+    for (i, o) in obs.iter().enumerate() {
+        if excluded.contains(&i) {
+            continue;
+        }
+        let (r, mut g) = residual_and_gradient(o, &fit.theta);
+        for (a, on) in active.iter().enumerate() {
+            if !on {
+                g[a] = 0.0;
+            }
+        }
+        let g = Vec6::from(g);
+        let w = 1.0 / (o.sigma_s * o.sigma_s);
+        let leverage = (w * (g.transpose() * fit.cov * g)[(0, 0)]).clamp(0.0, 0.999_999);
+        let score = w * r * r / (1.0 - leverage);
+        if worst.is_none_or(|(s, _)| score > s) {
+            worst = Some((score, i));
+        }
+    }
+    worst.map(|(_, i)| i)
+}
+
+fn kept_sensors(obs: &[Observation], excluded: &[usize]) -> usize {
+    let mut n = 0;
+    for (i, o) in obs.iter().enumerate() {
+        if excluded.contains(&i) {
+            continue;
+        }
+        let seen = obs[..i]
+            .iter()
+            .enumerate()
+            .any(|(j, p)| p.sensor == o.sensor && !excluded.contains(&j));
+        if !seen {
+            n += 1;
+        }
+    }
+    n
+}
+
+/// Excludes hits whose residual at the starting point is a sizeable fraction of a
+/// rotation: a spurious detection, or a hit from another radar. A start a few
+/// metres off gives residuals of milliseconds; these are tens of milliseconds and
+/// more, and would drag Gauss–Newton out of its basin before the chi-square test
+/// could see them. When more than a quarter of the hits look gross, or too few
+/// would be left to check the rest, the start is to blame, not the hits: the
+/// screen then fails and the caller tries another start.
+fn screen_gross_outliers(
+    obs: &[Observation],
+    theta0: &Vec6,
+    model: Model,
+    excluded: &mut Vec<usize>,
+) -> Result<(), SolveError> {
+    let gate_s = GROSS_OUTLIER_SHARE * theta0[IP];
+    let before = excluded.len();
+    for (i, o) in obs.iter().enumerate() {
+        let (r, _) = residual_and_gradient(o, theta0);
+        if r.abs() > gate_s.max(GROSS_OUTLIER_SIGMAS * o.sigma_s) && !excluded.contains(&i) {
+            excluded.push(i);
+        }
+    }
+    let gross = excluded.len() - before;
+    if gross == 0 {
+        return Ok(());
+    }
+    let left = obs.len() - excluded.len();
+    if 4 * gross > obs.len() || left <= model.unknowns() || kept_sensors(obs, excluded) < 3 {
+        excluded.truncate(before);
+        return Err(SolveError::NoConvergence { iterations: 0 });
+    }
+    Ok(())
+}
+
+/// Fits `model` from `theta0`, then tests the residuals and excludes the worst hit
+/// until they are consistent, the exclusion budget is spent, or too little is left.
+fn fit_with_integrity(
+    window: &Window<'_>,
+    theta0: Vec6,
+    model: Model,
+    cfg: &SolverConfig,
+    excluded: &mut Vec<usize>,
+) -> Result<Fit, SolveError> {
+    let obs = window.obs;
+    screen_gross_outliers(obs, &theta0, model, excluded)?;
+    let mut current = fit(obs, excluded, theta0, model)?;
+    loop {
+        let m = obs.len() - excluded.len();
+        let n = model.unknowns();
+        if m <= n {
+            return Ok(current); // exactly determined: nothing to test
+        }
+        let dof = u32::try_from(m - n).unwrap_or(u32::MAX);
+        let threshold = chi2_upper_quantile(dof, cfg.integrity_false_alarm);
+        if current.chi2 <= threshold {
+            return Ok(current);
+        }
+        let budget_left = excluded.len() < cfg.max_exclusions as usize;
+        let room = m - 1 > n;
+        match worst_hit(obs, excluded, &current, model) {
+            Some(i) if budget_left && room => {
+                excluded.push(i);
+                if kept_sensors(obs, excluded) < 3 {
+                    excluded.pop();
+                    return Err(SolveError::IntegrityFailure {
+                        chi2: current.chi2,
+                        threshold,
+                        excluded: excluded.len(),
+                    });
+                }
+                current = fit(obs, excluded, current.theta, model)?;
+            }
+            _ => {
+                return Err(SolveError::IntegrityFailure {
+                    chi2: current.chi2,
+                    threshold,
+                    excluded: excluded.len(),
+                })
+            }
+        }
+    }
+}
+
+/// How many sensors of the window were hit more than once.
+fn repeated_sensors(obs: &[Observation]) -> usize {
+    obs.len() - distinct_sensors(obs)
+}
+
+fn choose_first_model(window: &Window<'_>, cfg: &SolverConfig) -> Model {
+    let model = |motion| Model {
+        motion,
+        period_known: window.period_known,
+    };
+    // Motion needs the bearings to change between rotations: at least two sensors
+    // seen twice and a spare observation beyond the unknowns.
+    let repeated = repeated_sensors(window.obs);
+    let m = window.obs.len();
+    let observable = |motion| repeated >= 2 && m > model(motion).unknowns();
+    // A rate of turn is fitted only from a moving solution (at zero velocity it
+    // has no effect on the hits), so every cascade starts without one.
+    let wanted = match cfg.motion {
+        MotionModel::Static => FitMotion::Static,
+        MotionModel::ConstantVelocity | MotionModel::ConstantTurn | MotionModel::Auto => {
+            FitMotion::ConstantVelocity
+        }
+    };
+    if wanted != FitMotion::Static && observable(wanted) {
+        model(wanted)
+    } else {
+        model(FitMotion::Static)
+    }
+}
+
+/// Whether `count` (1 or 2) parameters from `first` differ from zero by more than
+/// `threshold` in the chi-square sense.
+fn significant(fit: &Fit, first: usize, count: usize, threshold: f64) -> bool {
+    if count == 1 {
+        let var = fit.cov[(first, first)];
+        return !(var > 0.0) || fit.theta[first].powi(2) / var > threshold;
+    }
+    let v = Vector2::new(fit.theta[first], fit.theta[first + 1]);
+    let c = fit.cov.fixed_view::<2, 2>(first, first).into_owned();
+    c.try_inverse()
+        .is_none_or(|inv| (v.transpose() * inv * v)[(0, 0)] > threshold)
+}
+
+/// Solves a window by weighted least squares.
+pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveError> {
+    let obs = window.obs;
+    let got = distinct_sensors(obs);
+    if got < 3 {
+        return Err(SolveError::TooFewSensors { needed: 3, got });
+    }
+    // An unknown period needs a sensor seen twice; otherwise hold the estimate.
+    let period_known = window.period_known || repeated_sensors(obs) == 0;
+    let window = Window {
+        period_known,
+        ..*window
+    };
+    let period_s = if window.period_known {
+        window.period_s
+    } else {
+        period_from_window(obs, window.period_s)
+    };
+    let mut model = choose_first_model(&window, cfg);
+    if obs.len() < model.unknowns() {
+        return Err(SolveError::TooFewSensors { needed: 3, got });
+    }
+    let theta0 = initial(&window, period_s, model)
+        .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
+    let mut excluded = Vec::new();
+    let mut result = fit_with_integrity(&window, theta0, model, cfg, &mut excluded);
+    if result.is_err() {
+        // The start may have been in the wrong basin: try every trio once.
+        for theta in restart_candidates(&window, period_s) {
+            let mut ex = Vec::new();
+            if let Ok(f) = fit_with_integrity(&window, theta, model, cfg, &mut ex) {
+                excluded = ex;
+                result = Ok(f);
+                break;
+            }
+        }
+    }
+    let mut best = result?;
+    let turn_wanted = matches!(cfg.motion, MotionModel::Auto | MotionModel::ConstantTurn);
+    let turn = Model {
+        motion: FitMotion::ConstantTurn,
+        period_known,
+    };
+    if model.motion == FitMotion::ConstantVelocity
+        && turn_wanted
+        && obs.len() > turn.unknowns()
+        && (cfg.motion == MotionModel::ConstantTurn
+            || significant(&best, IVX, 2, VELOCITY_SIGNIFICANCE_CHI2))
+    {
+        // A moving vessel: let it turn, and keep the turn when the data need it.
+        let mut ex = excluded.clone();
+        if let Ok(f) = fit_with_integrity(&window, best.theta, turn, cfg, &mut ex) {
+            if cfg.motion == MotionModel::ConstantTurn
+                || significant(&f, IR, 1, TURN_SIGNIFICANCE_CHI2)
+            {
+                best = f;
+                excluded = ex;
+                model = turn;
+            }
+        }
+    } else if model.motion == FitMotion::ConstantVelocity
+        && cfg.motion == MotionModel::Auto
+        && !significant(&best, IVX, 2, VELOCITY_SIGNIFICANCE_CHI2)
+    {
+        // A velocity the data do not need only adds variance: hold still.
+        let simpler = Model {
+            motion: FitMotion::Static,
+            period_known,
+        };
+        let mut theta = best.theta;
+        theta[IVX] = 0.0;
+        theta[IVY] = 0.0;
+        let mut ex = excluded.clone();
+        if let Ok(f) = fit_with_integrity(&window, theta, simpler, cfg, &mut ex) {
+            best = f;
+            excluded = ex;
+            model = simpler;
+        }
+    }
+    finish(&window, best, model, excluded, cfg)
+}
+
+fn finish(
+    window: &Window<'_>,
+    fit: Fit,
+    model: Model,
+    excluded: Vec<usize>,
+    cfg: &SolverConfig,
+) -> Result<Solution, SolveError> {
+    let position = Vector2::new(fit.theta[IX], fit.theta[IY]);
+    let cov = fit.cov.fixed_view::<2, 2>(IX, IX).into_owned();
+    let period_s = fit.theta[IP];
+    let d = drms(&cov);
+    let used: Vec<Observation> = window
+        .obs
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !excluded.contains(i))
+        .map(|(_, o)| *o)
+        .collect();
+    let hdop = d / bearing_error_scale_m(&used, position, period_s);
+    check_limits(d, hdop, cfg)?;
+    let m = used.len();
+    let dof = u32::try_from(m.saturating_sub(model.unknowns())).unwrap_or(u32::MAX);
+    Ok(Solution {
+        method: Method::Wls,
+        motion: model.motion,
+        position_m: position,
+        covariance_m2: cov,
+        velocity: (model.motion != FitMotion::Static).then(|| {
+            (
+                Vector2::new(fit.theta[IVX], fit.theta[IVY]),
+                fit.cov.fixed_view::<2, 2>(IVX, IVX).into_owned(),
+            )
+        }),
+        period_s,
+        period_sigma_s: (!model.period_known).then(|| fit.cov[(IP, IP)].max(0.0).sqrt()),
+        hdop,
+        chi2: Some(fit.chi2),
+        dof,
+        used: 0..window.obs.len(),
+        excluded,
+        iterations: fit.iterations,
+    })
+}
+
+/// The Cramér–Rao bound on the position (m^2) for the window's hits, were the
+/// vessel at `position_m` moving at `velocity_mps`, under `model`: the position
+/// block of the inverse Fisher information `(J^T W J)^-1` at the truth. `None` when
+/// the information is singular.
+#[must_use]
+pub fn crlb(
+    obs: &[Observation],
+    position_m: Vector2<f64>,
+    velocity_mps: Vector2<f64>,
+    period_s: f64,
+    model: Model,
+) -> Option<Matrix2<f64>> {
+    let mut theta = start_theta(position_m, velocity_mps, period_s);
+    theta[ITN] = phase_for(obs, &theta);
+    let (_, normal, _) = evaluate(obs, &[], &theta, model.active());
+    let inv = Cholesky::new(normal)?.inverse();
+    let block = inv.fixed_view::<2, 2>(IX, IX).into_owned();
+    block.iter().all(|x| x.is_finite()).then_some(block)
+}
+
+/// Noiseless observations of a static vessel at `position_m` over `rotations`
+/// rotations (beam north at t = 0), for the bound of a geometry without a window.
+#[must_use]
+pub fn synthetic_observations(
+    sensors_m: &[Vector2<f64>],
+    sigma_s: &[f64],
+    position_m: Vector2<f64>,
+    period_s: f64,
+    rotations: u32,
+) -> Vec<Observation> {
+    let mut obs = Vec::with_capacity(sensors_m.len() * rotations as usize);
+    for r in 0..rotations {
+        for (i, (s, sigma)) in sensors_m.iter().zip(sigma_s).enumerate() {
+            let u = super::geometry::wrap_angle(bearing(position_m, *s)) / TAU;
+            obs.push(Observation {
+                sensor: crate::model::SensorIndex(u16::try_from(i).unwrap_or(u16::MAX)),
+                pos_m: *s,
+                t_s: period_s * (u + f64::from(r)),
+                sigma_s: *sigma,
+            });
+        }
+    }
+    obs.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    obs
+}
+
+/// The Cramér–Rao bound (m^2) for a static vessel at `position_m` seen by every
+/// sensor over `rotations` rotations, the period estimated unless `period_known`.
+#[must_use]
+pub fn crlb_for_geometry(
+    sensors_m: &[Vector2<f64>],
+    sigma_s: &[f64],
+    position_m: Vector2<f64>,
+    period_s: f64,
+    rotations: u32,
+    period_known: bool,
+) -> Option<Matrix2<f64>> {
+    let obs = synthetic_observations(sensors_m, sigma_s, position_m, period_s, rotations);
+    let model = Model {
+        motion: FitMotion::Static,
+        period_known: period_known || rotations < 2,
+    };
+    crlb(&obs, position_m, Vector2::zeros(), period_s, model)
+}

@@ -1,0 +1,477 @@
+//! Grouping of hits per emitter into solver windows (pure; time is the hits' own).
+//!
+//! Each emitter keeps a short, time-sorted history of its hits and an online
+//! estimate of its rotation period from successive hits of the same sensor. Every
+//! hit that arrives as the emitter's newest completes a window: the hits of the
+//! last `window_rotations` rotations before it, each sensor at most once per
+//! rotation. A hit that arrives late (within the reorder window) is stored for
+//! later windows but completes none, so no window is solved twice.
+
+use std::collections::{HashMap, VecDeque};
+
+use crate::config::{GroupingConfig, RadarConfig};
+use crate::model::{EmitterId, Hit, SensorIndex, NS_PER_S};
+
+/// Share of a period by which rotation slots stop short of a whole rotation, so
+/// that the same sensor's hit one rotation earlier falls in the older slot even
+/// when the vessel's motion or timing noise shortens the interval.
+const SLOT_GUARD: f64 = 0.05;
+/// Successive-hit intervals kept per emitter for the median period estimate.
+const PERIOD_SAMPLES: usize = 16;
+/// Relative disagreement above which an interval is not a period sample.
+const PERIOD_TOLERANCE: f64 = 0.03;
+/// Consecutive disagreeing intervals after which the estimate is reset (the radar
+/// changed speed or mode).
+const PERIOD_RESET_AFTER: u32 = 12;
+
+/// Why a hit was not accepted. Each is counted by the caller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum Rejection {
+    #[error("hit arrived {late_ms} ms behind its emitter's newest, beyond the reorder window")]
+    TooLate { late_ms: i64 },
+    #[error("duplicate of a hit {apart_us} us away from the same sensor")]
+    Duplicate { apart_us: i64 },
+}
+
+impl Rejection {
+    #[must_use]
+    pub fn reason(&self) -> &'static str {
+        match self {
+            Self::TooLate { .. } => "too_late",
+            Self::Duplicate { .. } => "duplicate",
+        }
+    }
+}
+
+/// Why an accepted hit completed no window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pending {
+    /// The rotation period is not yet known for this emitter.
+    PeriodUnknown,
+    /// The newest rotation holds fewer than three sensors.
+    TooFewSensors { got: usize },
+    /// The hit was late; it is kept for later windows.
+    Late,
+}
+
+impl Pending {
+    /// A short, fixed label for counting.
+    #[must_use]
+    pub fn reason(&self) -> &'static str {
+        match self {
+            Self::PeriodUnknown => "period_unknown",
+            Self::TooFewSensors { .. } => "too_few_sensors",
+            Self::Late => "late",
+        }
+    }
+}
+
+/// One hit as the grouping stage stores it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StoredHit {
+    pub sensor: SensorIndex,
+    pub t_ns: i64,
+}
+
+/// A completed window, borrowed from the grouper until the next call.
+#[derive(Debug)]
+pub struct WindowView<'a> {
+    pub emitter: EmitterId,
+    /// Hits sorted by time, each sensor at most once per rotation slot.
+    pub hits: &'a [StoredHit],
+    /// `hits[sweep_start..]` is the newest rotation.
+    pub sweep_start: usize,
+    pub period_s: f64,
+    pub period_known: bool,
+}
+
+/// What a pushed hit led to.
+#[derive(Debug)]
+pub enum Grouped<'a> {
+    Window(WindowView<'a>),
+    Pending(Pending),
+}
+
+/// Online rotation-period estimate of one emitter: the median of recent
+/// successive-hit intervals of the same sensor, divided by the number of rotations
+/// between them.
+#[derive(Debug, Clone)]
+pub struct PeriodEstimator {
+    samples: [f64; PERIOD_SAMPLES],
+    len: usize,
+    next: usize,
+    estimate_s: Option<f64>,
+    disagreeing: u32,
+}
+
+impl Default for PeriodEstimator {
+    fn default() -> Self {
+        Self {
+            samples: [0.0; PERIOD_SAMPLES],
+            len: 0,
+            next: 0,
+            estimate_s: None,
+            disagreeing: 0,
+        }
+    }
+}
+
+impl PeriodEstimator {
+    #[must_use]
+    pub fn estimate_s(&self) -> Option<f64> {
+        self.estimate_s
+    }
+
+    fn push(&mut self, sample: f64) {
+        self.samples[self.next] = sample;
+        self.next = (self.next + 1) % PERIOD_SAMPLES;
+        self.len = (self.len + 1).min(PERIOD_SAMPLES);
+    }
+
+    fn median(&self) -> f64 {
+        let mut s = self.samples;
+        let s = &mut s[..self.len];
+        s.sort_unstable_by(f64::total_cmp);
+        s[self.len / 2]
+    }
+
+    /// Feeds the interval between two successive hits of one sensor.
+    pub fn observe(&mut self, interval_s: f64, min_s: f64, max_s: f64) {
+        match self.estimate_s {
+            None => {
+                if !(min_s..=max_s).contains(&interval_s) {
+                    return;
+                }
+                // Bootstrap: two intervals that agree, so one spurious hit cannot
+                // set the period.
+                let agrees = self.samples[..self.len]
+                    .iter()
+                    .any(|s| (s - interval_s).abs() <= PERIOD_TOLERANCE * interval_s);
+                self.push(interval_s);
+                if agrees {
+                    self.estimate_s = Some(self.median_of_agreeing(interval_s));
+                }
+            }
+            Some(p) => {
+                let k = (interval_s / p).round();
+                let sample = interval_s / k;
+                if (1.0..=4.0).contains(&k) && (sample - p).abs() <= PERIOD_TOLERANCE * p {
+                    self.disagreeing = 0;
+                    self.push(sample);
+                    self.estimate_s = Some(self.median());
+                } else {
+                    self.disagreeing += 1;
+                    if self.disagreeing >= PERIOD_RESET_AFTER {
+                        *self = Self::default();
+                    }
+                }
+            }
+        }
+    }
+
+    fn median_of_agreeing(&mut self, around: f64) -> f64 {
+        let mut kept = [0.0; PERIOD_SAMPLES];
+        let mut n = 0;
+        for s in &self.samples[..self.len] {
+            if (s - around).abs() <= PERIOD_TOLERANCE * around {
+                kept[n] = *s;
+                n += 1;
+            }
+        }
+        self.samples = kept;
+        self.len = n;
+        self.next = n % PERIOD_SAMPLES;
+        self.median()
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+struct EmitterState {
+    /// Time-sorted.
+    history: VecDeque<StoredHit>,
+    period: PeriodEstimator,
+}
+
+/// Per-emitter grouping of hits into windows.
+#[derive(Debug)]
+pub struct Grouper {
+    grouping: GroupingConfig,
+    radar: RadarConfig,
+    emitters: HashMap<EmitterId, EmitterState>,
+    /// Output buffer reused across windows.
+    window: Vec<StoredHit>,
+}
+
+impl Grouper {
+    #[must_use]
+    pub fn new(grouping: GroupingConfig, radar: RadarConfig) -> Self {
+        Self {
+            grouping,
+            radar,
+            emitters: HashMap::new(),
+            window: Vec::new(),
+        }
+    }
+
+    /// Number of emitters with state.
+    #[must_use]
+    pub fn emitters(&self) -> usize {
+        self.emitters.len()
+    }
+
+    /// The current period estimate of an emitter, seconds.
+    #[must_use]
+    pub fn period_s(&self, emitter: &EmitterId) -> Option<f64> {
+        self.radar
+            .known_period_s
+            .or_else(|| self.emitters.get(emitter)?.period.estimate_s())
+    }
+
+    /// Forgets emitters whose newest hit is older than `now_ns` minus the timeout.
+    /// Returns how many were forgotten.
+    pub fn expire(&mut self, now_ns: i64) -> usize {
+        let before = self.emitters.len();
+        let timeout = self.grouping.emitter_timeout_ns;
+        self.emitters.retain(|_, st| {
+            st.history
+                .back()
+                .is_some_and(|h| now_ns.saturating_sub(h.t_ns) <= timeout)
+        });
+        before - self.emitters.len()
+    }
+
+    /// Adds a hit; when it completes a window, returns the window.
+    pub fn push(&mut self, hit: &Hit) -> Result<Grouped<'_>, Rejection> {
+        let st = self.emitters.entry(hit.emitter.clone()).or_default();
+        let newest = st.history.back().map(|h| h.t_ns);
+        if let Some(newest) = newest {
+            let late = newest - hit.t_ns;
+            if late > self.grouping.reorder_window_ns {
+                return Err(Rejection::TooLate {
+                    late_ms: late / 1_000_000,
+                });
+            }
+        }
+        // Position of the new hit in the sorted history, searching from the back
+        // because nearly every hit is the newest.
+        let pos = st
+            .history
+            .iter()
+            .rposition(|h| h.t_ns <= hit.t_ns)
+            .map_or(0, |i| i + 1);
+        let dup = self.grouping.duplicate_window_ns;
+        let same_sensor_near = st
+            .history
+            .iter()
+            .rev()
+            .take_while(|h| h.t_ns >= hit.t_ns - dup)
+            .chain(
+                st.history
+                    .range(pos..)
+                    .take_while(|h| h.t_ns <= hit.t_ns + dup),
+            )
+            .find(|h| h.sensor == hit.sensor && (h.t_ns - hit.t_ns).abs() <= dup);
+        if let Some(h) = same_sensor_near {
+            return Err(Rejection::Duplicate {
+                apart_us: (h.t_ns - hit.t_ns).abs() / 1000,
+            });
+        }
+        let previous_same_sensor = st
+            .history
+            .range(..pos)
+            .rev()
+            .find(|h| h.sensor == hit.sensor)
+            .map(|h| h.t_ns);
+        st.history.insert(
+            pos,
+            StoredHit {
+                sensor: hit.sensor,
+                t_ns: hit.t_ns,
+            },
+        );
+        let is_newest = pos + 1 == st.history.len();
+        if self.radar.known_period_s.is_none() {
+            if let Some(prev) = previous_same_sensor {
+                st.period.observe(
+                    (hit.t_ns - prev) as f64 / NS_PER_S,
+                    self.radar.period_min_s,
+                    self.radar.period_max_s,
+                );
+            }
+        }
+        let period_s = self.radar.known_period_s.or(st.period.estimate_s());
+        let w = f64::from(self.grouping.window_rotations);
+        // Keep enough history for a full window of the longest plausible period.
+        let keep_s = (w + 0.5) * period_s.unwrap_or(self.radar.period_max_s);
+        let newest_ns = st.history.back().map_or(hit.t_ns, |h| h.t_ns);
+        let horizon = newest_ns - (keep_s * NS_PER_S) as i64;
+        while st.history.front().is_some_and(|h| h.t_ns < horizon) {
+            st.history.pop_front();
+        }
+        if !is_newest {
+            return Ok(Grouped::Pending(Pending::Late));
+        }
+        let Some(period_s) = period_s else {
+            return Ok(Grouped::Pending(Pending::PeriodUnknown));
+        };
+        let period_ns = period_s * NS_PER_S;
+        self.window.clear();
+        let mut sweep_start = 0;
+        let mut slot_end = newest_ns;
+        for slot in 0..self.grouping.window_rotations {
+            let slot_start = newest_ns - ((f64::from(slot) + 1.0 - SLOT_GUARD) * period_ns) as i64;
+            let before = self.window.len();
+            // Newest first, so the first hit of a sensor in a slot is its newest.
+            for h in st.history.iter().rev() {
+                if h.t_ns > slot_end {
+                    continue;
+                }
+                if h.t_ns <= slot_start {
+                    break;
+                }
+                if !self.window[before..].iter().any(|w| w.sensor == h.sensor) {
+                    self.window.push(*h);
+                }
+            }
+            if slot == 0 {
+                sweep_start = self.window.len();
+                let got = sweep_start;
+                if got < 3 {
+                    return Ok(Grouped::Pending(Pending::TooFewSensors { got }));
+                }
+            }
+            slot_end = slot_start;
+        }
+        // Collected newest first; the solver wants time order.
+        self.window.reverse();
+        let sweep_start = self.window.len() - sweep_start;
+        Ok(Grouped::Window(WindowView {
+            emitter: hit.emitter.clone(),
+            hits: &self.window,
+            sweep_start,
+            period_s,
+            period_known: self.radar.known_period_s.is_some(),
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grouper(window_rotations: u32) -> Grouper {
+        Grouper::new(
+            GroupingConfig {
+                window_rotations,
+                reorder_window_ns: 500_000_000,
+                duplicate_window_ns: 5_000_000,
+                emitter_timeout_ns: 60_000_000_000,
+            },
+            RadarConfig {
+                timing_sigma_s: 1e-4,
+                rotation: crate::config::Rotation::Clockwise,
+                known_period_s: None,
+                period_min_s: 1.0,
+                period_max_s: 4.0,
+            },
+        )
+    }
+
+    fn hit(sensor: u16, t_ns: i64) -> Hit {
+        Hit {
+            sensor: SensorIndex(sensor),
+            emitter: EmitterId::new("E1"),
+            t_ns,
+            seq: None,
+            rssi_dbm: None,
+        }
+    }
+
+    /// Four sensors hit in turn every 2.4 s rotation, 0.3 s apart.
+    fn stream(rotations: i64) -> Vec<Hit> {
+        let p = 2_400_000_000;
+        (0..rotations)
+            .flat_map(|r| (0..4).map(move |s| hit(s, r * p + i64::from(s) * 300_000_000)))
+            .collect()
+    }
+
+    #[test]
+    fn period_is_learned_from_successive_hits_of_one_sensor() {
+        let mut g = grouper(2);
+        for h in stream(3) {
+            let _ = g.push(&h);
+        }
+        let p = g.period_s(&EmitterId::new("E1")).expect("period");
+        assert!((p - 2.4).abs() < 1e-9, "{p}");
+    }
+
+    #[test]
+    fn every_newest_hit_after_warm_up_completes_a_window_of_two_rotations() {
+        let mut g = grouper(2);
+        let mut windows = 0;
+        let hits = stream(5);
+        for (i, h) in hits.iter().enumerate() {
+            if let Ok(Grouped::Window(w)) = g.push(h) {
+                windows += 1;
+                assert_eq!(w.hits.len() - w.sweep_start, 4, "sweep at hit {i}");
+                assert!(w.hits.windows(2).all(|p| p[0].t_ns <= p[1].t_ns));
+                assert_eq!(w.hits.last().map(|h| h.t_ns), Some(h.t_ns));
+                if i >= 12 {
+                    assert_eq!(w.hits.len(), 8, "window at hit {i}");
+                }
+            }
+        }
+        // The period is known after the second rotation's second sensor.
+        assert!(windows >= 13, "{windows}");
+    }
+
+    #[test]
+    fn a_late_hit_is_stored_but_completes_no_window() {
+        let mut g = grouper(2);
+        let mut hits = stream(4);
+        let late = hits.remove(10);
+        for h in &hits {
+            let _ = g.push(h);
+        }
+        assert!(matches!(g.push(&late), Ok(Grouped::Pending(Pending::Late))));
+    }
+
+    #[test]
+    fn a_hit_behind_the_reorder_window_is_rejected() {
+        let mut g = grouper(2);
+        for h in stream(2) {
+            let _ = g.push(&h);
+        }
+        let err = g.push(&hit(0, 1_000_000_000)).err();
+        assert!(matches!(err, Some(Rejection::TooLate { .. })), "{err:?}");
+    }
+
+    #[test]
+    fn a_repeated_hit_is_rejected_as_duplicate() {
+        let mut g = grouper(2);
+        let _ = g.push(&hit(0, 1_000_000_000));
+        let err = g.push(&hit(0, 1_000_000_100)).err();
+        assert_eq!(err, Some(Rejection::Duplicate { apart_us: 0 }));
+    }
+
+    #[test]
+    fn one_spurious_interval_does_not_set_the_period() {
+        let mut est = PeriodEstimator::default();
+        est.observe(1.7, 1.0, 4.0);
+        assert_eq!(est.estimate_s(), None);
+        est.observe(2.4, 1.0, 4.0);
+        assert_eq!(est.estimate_s(), None);
+        est.observe(2.401, 1.0, 4.0);
+        let p = est.estimate_s().expect("two agreeing intervals");
+        assert!((p - 2.4005).abs() < 1e-3, "{p}");
+    }
+
+    #[test]
+    fn silent_emitters_expire() {
+        let mut g = grouper(2);
+        let _ = g.push(&hit(0, 0));
+        assert_eq!(g.expire(59_000_000_000), 0);
+        assert_eq!(g.expire(61_000_000_000), 1);
+        assert_eq!(g.emitters(), 0);
+    }
+}
