@@ -12,6 +12,7 @@ use serde::Deserialize;
 
 use crate::geo::{GeoError, UtmFrame};
 use crate::model::SensorIndex;
+use crate::solver::geometry::Chi2Table;
 
 /// The default configuration compiled into the binary: the Rhine scenario, so that
 /// `beamfix demo` and the tests run without any file.
@@ -410,6 +411,31 @@ pub struct SolverConfig {
     pub max_hdop: f64,
     pub integrity_false_alarm: f64,
     pub max_exclusions: u32,
+    /// Chi-square thresholds of the integrity test at `integrity_false_alarm`.
+    pub integrity_thresholds: Chi2Table,
+}
+
+impl SolverConfig {
+    /// Solver settings with the integrity test's table computed.
+    #[must_use]
+    pub fn new(
+        method: Method,
+        motion: MotionModel,
+        max_drms_m: f64,
+        max_hdop: f64,
+        integrity_false_alarm: f64,
+        max_exclusions: u32,
+    ) -> Self {
+        Self {
+            method,
+            motion,
+            max_drms_m,
+            max_hdop,
+            integrity_false_alarm,
+            max_exclusions,
+            integrity_thresholds: Chi2Table::new(integrity_false_alarm),
+        }
+    }
 }
 
 /// The validated configuration of the positioning core.
@@ -514,14 +540,14 @@ impl Config {
                 duplicate_window_ns: ms_to_ns(g.duplicate_window_ms),
                 emitter_timeout_ns: (g.emitter_timeout_s * 1e9) as i64,
             },
-            solver: SolverConfig {
-                method: s.method,
-                motion: s.motion,
-                max_drms_m: s.max_drms_m,
-                max_hdop: s.max_hdop,
-                integrity_false_alarm: s.integrity_false_alarm,
-                max_exclusions: s.max_exclusions,
-            },
+            solver: SolverConfig::new(
+                s.method,
+                s.motion,
+                s.max_drms_m,
+                s.max_hdop,
+                s.integrity_false_alarm,
+                s.max_exclusions,
+            ),
         })
     }
 }

@@ -316,9 +316,13 @@ fn run_one(sc: &Scenario, case: &Case, stats: &mut CaseStats) {
                     Model {
                         motion: FitMotion::Static,
                         period_known: case.period_known,
+                        rate_prior: None,
                     },
                 );
                 let Some(bound) = bound else { continue };
+                if std::env::var("BEAMFIX_TRACE").is_ok() {
+                    eprintln!("fix t {:.1} err {:.3} drms {:.3} crlb {:.3} hits {} motion {:?} rot {:.2} est {:?} chi2 {:?} dof {} excl {}", (fix.t_ns - sc.simulation.start_ns) as f64 / 1e9, err.norm(), fix.solution.drms_m(), drms(&bound), used.len(), fix.solution.motion, truth.turn_rate_rad_s.to_degrees(), fix.solution.turn_rate_rad_s.map(|r| (r.to_degrees()*100.0).round()/100.0), fix.solution.chi2.map(|c| c.round()), fix.solution.dof, fix.solution.excluded.len());
+                }
                 let e2 = err.norm_squared();
                 let c = drms(&bound).powi(2);
                 stats.fixes += 1;
@@ -438,6 +442,7 @@ pub fn trio_experiment(cfg: &Config, p: Vector2<f64>, sigma_s: f64) -> Option<Tr
             period_s: BENCH_PERIOD_S,
             period_known: false,
             hint: None,
+            antenna_rate: None,
         };
         let paper = paper::solve(&w, &cfg.solver).ok()?.drms_m();
         let crlb = drms(&wls::crlb_for_geometry(

@@ -9,7 +9,7 @@ use nalgebra::Vector2;
 
 use crate::config::{Config, Method};
 use crate::model::{EmitterId, Hit, SensorIndex, NS_PER_S};
-use crate::solver::{self, Hint, Observation, Solution, SolveError, Window};
+use crate::solver::{self, Hint, Observation, RatePrior, Solution, SolveError, Window};
 use crate::sweep::{Grouped, Grouper, Pending, Rejection, StoredHit};
 
 /// A published position.
@@ -42,6 +42,9 @@ pub struct NoFix {
 }
 
 /// What one hit led to.
+// A fix is the common case and is handed straight on; boxing it would add an
+// allocation per hit to save a copy.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Output {
     Fix(Fix),
@@ -58,6 +61,50 @@ struct LastFix {
     velocity_mps: Vector2<f64>,
 }
 
+/// Memory of an antenna's rotation rate relative to the hull: a fading-memory,
+/// inverse-variance mean of the per-window samples the solver reports. The beam
+/// rate minus this is the vessel's rate of turn, which bends its track.
+#[derive(Debug, Clone, Copy, Default)]
+struct AntennaRate {
+    information: f64,
+    weighted_sum: f64,
+    t_ns: i64,
+}
+
+/// Time constant of the antenna-rate memory, seconds.
+const ANTENNA_MEMORY_S: f64 = 600.0;
+/// Rate wander (rad/s, 1-sigma) no amount of averaging removes.
+const ANTENNA_RATE_FLOOR_RAD_S: f64 = 1e-4;
+/// A beam period this far (relative) from the remembered antenna's means the
+/// radar changed speed: the memory is dropped.
+const ANTENNA_RESET_SHARE: f64 = 0.05;
+
+impl AntennaRate {
+    fn decay(&mut self, t_ns: i64) {
+        let dt_s = (t_ns - self.t_ns).max(0) as f64 / NS_PER_S;
+        let f = (-dt_s / ANTENNA_MEMORY_S).exp();
+        self.information *= f;
+        self.weighted_sum *= f;
+        self.t_ns = self.t_ns.max(t_ns);
+    }
+
+    fn add(&mut self, t_ns: i64, rate_rad_s: f64, var: f64) {
+        if !(var > 0.0 && rate_rad_s.is_finite()) {
+            return;
+        }
+        self.decay(t_ns);
+        self.information += 1.0 / var;
+        self.weighted_sum += rate_rad_s / var;
+    }
+
+    fn prior(&self) -> Option<RatePrior> {
+        (self.information > 0.0).then(|| RatePrior {
+            rate_rad_s: self.weighted_sum / self.information,
+            sigma_rad_s: (1.0 / self.information + ANTENNA_RATE_FLOOR_RAD_S.powi(2)).sqrt(),
+        })
+    }
+}
+
 /// Grouping plus solving, per emitter.
 #[derive(Debug)]
 pub struct Pipeline {
@@ -65,6 +112,7 @@ pub struct Pipeline {
     method: Method,
     grouper: Grouper,
     last_fix: HashMap<EmitterId, LastFix>,
+    antenna: HashMap<EmitterId, AntennaRate>,
     utm_zone: Arc<str>,
     obs: Vec<Observation>,
     scratch: Vec<Observation>,
@@ -84,6 +132,7 @@ impl Pipeline {
             method,
             config,
             last_fix: HashMap::new(),
+            antenna: HashMap::new(),
             utm_zone,
             obs: Vec::new(),
             scratch: Vec::new(),
@@ -115,6 +164,8 @@ impl Pipeline {
             let timeout = self.config.grouping.emitter_timeout_ns;
             self.last_fix
                 .retain(|_, f| now_ns.saturating_sub(f.t_ns) <= 2 * timeout);
+            self.antenna
+                .retain(|_, a| now_ns.saturating_sub(a.t_ns) <= 2 * timeout);
         }
         n
     }
@@ -146,12 +197,22 @@ impl Pipeline {
                 velocity_mps: f.velocity_mps,
             })
         });
+        let antenna = self.antenna.entry(view.emitter.clone()).or_default();
+        let mut antenna_rate = antenna.prior();
+        if let Some(prior) = antenna_rate {
+            let beam_rate = std::f64::consts::TAU / view.period_s;
+            if (beam_rate - prior.rate_rad_s).abs() > ANTENNA_RESET_SHARE * prior.rate_rad_s {
+                *antenna = AntennaRate::default();
+                antenna_rate = None;
+            }
+        }
         let window = Window {
             obs: &self.obs,
             sweep_start: view.sweep_start,
             period_s: view.period_s,
             period_known: view.period_known,
             hint,
+            antenna_rate,
         };
         let emitter = view.emitter;
         let result = solver::solve(
@@ -186,6 +247,11 @@ impl Pipeline {
                     }));
                 }
                 let utm = net.to_utm(solution.position_m);
+                if let Some((rate, var)) = solution.antenna_rate_sample {
+                    if let Some(a) = self.antenna.get_mut(&emitter) {
+                        a.add(t_ref_ns, rate, var);
+                    }
+                }
                 self.last_fix.insert(
                     emitter.clone(),
                     LastFix {

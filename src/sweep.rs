@@ -428,12 +428,21 @@ mod tests {
     #[test]
     fn a_late_hit_is_stored_but_completes_no_window() {
         let mut g = grouper(2);
-        let mut hits = stream(4);
-        let late = hits.remove(10);
-        for h in &hits {
+        let hits = stream(4);
+        // Hit 10 arrives after hit 11, 0.3 s late: within the reorder window.
+        for h in &hits[..10] {
             let _ = g.push(h);
         }
-        assert!(matches!(g.push(&late), Ok(Grouped::Pending(Pending::Late))));
+        assert!(matches!(g.push(&hits[11]), Ok(Grouped::Window(_))));
+        assert!(matches!(
+            g.push(&hits[10]),
+            Ok(Grouped::Pending(Pending::Late))
+        ));
+        // The late hit is in the next window.
+        match g.push(&hits[12]) {
+            Ok(Grouped::Window(w)) => assert!(w.hits.iter().any(|h| h.t_ns == hits[10].t_ns)),
+            other => panic!("expected a window, got {other:?}"),
+        }
     }
 
     #[test]

@@ -173,11 +173,7 @@ impl Scenario {
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
         let config = Config::from_toml(text)?;
         let mut table: toml::Table = toml::from_str(text)?;
-        table.retain(|k, _| {
-            crate::config::SCENARIO_KEYS
-                .iter()
-                .any(|s| *s == k.as_ref() as &str)
-        });
+        table.retain(|k, _| crate::config::SCENARIO_KEYS.contains(&k));
         let tables: ScenarioTables = toml::Value::Table(table).try_into()?;
         let raw_sim = tables.simulation.ok_or(ScenarioError::NoSimulation)?;
         Self::build(config, raw_sim, &tables.vessels)

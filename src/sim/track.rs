@@ -294,6 +294,7 @@ impl Track {
 mod tests {
     use super::*;
     use approx::assert_abs_diff_eq;
+    use std::f64::consts::FRAC_PI_4;
 
     #[test]
     fn a_square_loop_is_continuous_and_turns_at_the_configured_rate() {
@@ -315,8 +316,10 @@ mod tests {
             prev = s;
         }
         assert_abs_diff_eq!(max_rate, rate, epsilon = 1e-12);
-        // Clockwise square: the turns are to starboard.
-        let mid_turn = track.state((1000.0 - 50.0) / 5.0 + 5.0);
+        // Clockwise square: the turns are to starboard. The track starts where the
+        // first corner's arc ends; the next arc is mid-way after a straight leg.
+        let radius = 5.0 / rate;
+        let mid_turn = track.state((1000.0 - 2.0 * radius + radius * FRAC_PI_4) / 5.0);
         assert!(mid_turn.turn_rate_rad_s > 0.0);
     }
 

@@ -94,14 +94,136 @@ pub fn mahalanobis2(d: Vector2<f64>, cov: &Matrix2<f64>) -> Option<f64> {
 }
 
 /// Upper quantile of the chi-square distribution: the value exceeded with
-/// probability `alpha` at `dof` degrees of freedom (Wilson–Hilferty, accurate to
-/// about 1 % for dof >= 1 at the small alphas used by the integrity test).
+/// probability `alpha` at `dof` degrees of freedom. Exact to 1e-9 relative (the
+/// survival function by the regularised incomplete gamma function, inverted by
+/// bisection): costly, so callers tabulate it (see [`Chi2Table`]).
 #[must_use]
 pub fn chi2_upper_quantile(dof: u32, alpha: f64) -> f64 {
     let k = f64::from(dof.max(1));
-    let z = normal_upper_quantile(alpha);
-    let c = 2.0 / (9.0 * k);
-    k * (1.0 - c + z * c.sqrt()).powi(3)
+    let (mut lo, mut hi) = (0.0, k + 20.0 * k.sqrt() + 100.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if chi2_survival(k, mid) > alpha {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= 1e-10 * hi {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// `P(X > x)` for a chi-square variable with `k` degrees of freedom.
+#[must_use]
+pub fn chi2_survival(k: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 1.0;
+    }
+    regularized_gamma_q(0.5 * k, 0.5 * x)
+}
+
+/// The regularised upper incomplete gamma function `Q(a, x)`, by its series for
+/// `x < a + 1` and its continued fraction (modified Lentz) otherwise.
+fn regularized_gamma_q(a: f64, x: f64) -> f64 {
+    let log_prefix = a * x.ln() - x - ln_gamma(a);
+    if x < a + 1.0 {
+        let (mut term, mut sum, mut n) = (1.0 / a, 1.0 / a, a);
+        for _ in 0..500 {
+            n += 1.0;
+            term *= x / n;
+            sum += term;
+            if term.abs() < sum.abs() * 1e-15 {
+                break;
+            }
+        }
+        1.0 - sum * log_prefix.exp()
+    } else {
+        let tiny = 1e-300;
+        let mut b = x + 1.0 - a;
+        let mut c = 1.0 / tiny;
+        let mut d = 1.0 / b;
+        let mut h = d;
+        for i in 1..500 {
+            let an = -f64::from(i) * (f64::from(i) - a);
+            b += 2.0;
+            d = an * d + b;
+            if d.abs() < tiny {
+                d = tiny;
+            }
+            c = b + an / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            d = 1.0 / d;
+            let delta = d * c;
+            h *= delta;
+            if (delta - 1.0).abs() < 1e-15 {
+                break;
+            }
+        }
+        log_prefix.exp() * h
+    }
+}
+
+/// `ln Gamma(x)` for `x > 0` (Lanczos, g = 7, nine terms; 1e-15 relative).
+fn ln_gamma(x: f64) -> f64 {
+    const G: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // Reflection.
+        return (PI / (PI * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = G[0];
+    let t = x + 7.5;
+    for (i, g) in G.iter().enumerate().skip(1) {
+        a += g / (x + i as f64);
+    }
+    0.5 * TAU.ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// Chi-square thresholds of one false-alarm probability, tabulated for the
+/// degrees of freedom a window can have.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chi2Table {
+    alpha: f64,
+    by_dof: Vec<f64>,
+}
+
+impl Chi2Table {
+    /// Degrees of freedom tabulated; beyond them the threshold is computed.
+    pub const MAX_DOF: u32 = 128;
+
+    #[must_use]
+    pub fn new(alpha: f64) -> Self {
+        Self {
+            alpha,
+            by_dof: (0..=Self::MAX_DOF)
+                .map(|k| chi2_upper_quantile(k.max(1), alpha))
+                .collect(),
+        }
+    }
+
+    /// The value a chi-square variable with `dof` degrees of freedom exceeds with
+    /// probability `alpha`.
+    #[must_use]
+    pub fn threshold(&self, dof: u32) -> f64 {
+        self.by_dof
+            .get(dof as usize)
+            .copied()
+            .unwrap_or_else(|| chi2_upper_quantile(dof, self.alpha))
+    }
 }
 
 /// Upper quantile of the standard normal distribution (Acklam's rational
@@ -220,10 +342,15 @@ mod tests {
 
     #[test]
     fn chi2_quantiles_match_tables() {
-        // Table values: chi2_{0.999}(1) = 10.828, (4) = 18.467, (10) = 29.588.
-        assert!((chi2_upper_quantile(4, 1e-3) - 18.467).abs() < 0.2);
-        assert!((chi2_upper_quantile(10, 1e-3) - 29.588).abs() < 0.2);
-        assert!((chi2_upper_quantile(2, 0.05) - 5.991).abs() < 0.1);
+        // Table values (Abramowitz & Stegun 26.8): chi2 upper 0.1 % points.
+        for (dof, q) in [(1, 10.828), (4, 18.467), (10, 29.588), (30, 59.703)] {
+            let got = chi2_upper_quantile(dof, 1e-3);
+            assert!((got - q).abs() < 1e-3, "dof {dof}: {got}");
+        }
+        assert_abs_diff_eq!(chi2_upper_quantile(2, 0.05), CHI2_2DOF_95, epsilon = 1e-8);
+        let table = Chi2Table::new(1e-3);
+        assert_abs_diff_eq!(table.threshold(4), chi2_upper_quantile(4, 1e-3));
+        assert_abs_diff_eq!(table.threshold(200), chi2_upper_quantile(200, 1e-3));
         assert!((normal_upper_quantile(0.025) - 1.959_964).abs() < 1e-6);
     }
 }

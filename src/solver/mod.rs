@@ -52,6 +52,16 @@ pub struct Window<'a> {
     /// Whether `period_s` is known exactly (configured) rather than estimated.
     pub period_known: bool,
     pub hint: Option<Hint>,
+    /// What is known of the emitter's antenna rate (relative to the hull), which
+    /// turns the beam rate into the vessel's rate of turn.
+    pub antenna_rate: Option<RatePrior>,
+}
+
+/// A Gaussian belief about an antenna's rotation rate relative to the hull, rad/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RatePrior {
+    pub rate_rad_s: f64,
+    pub sigma_rad_s: f64,
 }
 
 impl Window<'_> {
@@ -103,6 +113,12 @@ pub struct Solution {
     pub period_sigma_s: Option<f64>,
     /// Horizontal dilution: DRMS divided by the mean cross-range error of one bearing.
     pub hdop: f64,
+    /// Rate of turn over ground, rad/s clockwise, when the fit modelled a turn.
+    pub turn_rate_rad_s: Option<f64>,
+    /// An estimate of the antenna rate relative to the hull (rad/s) with its
+    /// variance, from this window alone (not from any prior): what the pipeline
+    /// accumulates into the emitter's [`RatePrior`].
+    pub antenna_rate_sample: Option<(f64, f64)>,
     /// Sum of squared normalised residuals and its degrees of freedom (least squares).
     pub chi2: Option<f64>,
     pub dof: u32,

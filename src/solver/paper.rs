@@ -32,6 +32,10 @@ use super::{
 };
 use crate::config::{Method, SolverConfig};
 
+/// Squared Mahalanobis distance (chi-square, 2 dof, 0.999) beyond which a trio's
+/// fix is inconsistent with the fused estimate.
+const TRIO_CONSISTENCY_CHI2: f64 = 13.815_510_557_964_274;
+
 /// Swept angles closer than this to 0 or pi (radians) give no usable circle.
 const MIN_ANGLE_RAD: f64 = 1e-6;
 
@@ -125,6 +129,27 @@ pub fn trio_fix(
     Some((v, info))
 }
 
+/// Squared Mahalanobis distance of trio `a`'s fix from the fusion of the other
+/// trios, under the sum of both covariances.
+fn leave_one_out_distance2(fixes: &[(Vector2<f64>, Matrix2<f64>)], a: usize) -> f64 {
+    let mut info = Matrix2::zeros();
+    let mut weighted = Vector2::zeros();
+    for (b, (v, i)) in fixes.iter().enumerate() {
+        if b != a {
+            info += i;
+            weighted += i * v;
+        }
+    }
+    let (v, own_info) = fixes[a];
+    let (Some(rest_cov), Some(own_cov)) = (info.try_inverse(), own_info.try_inverse()) else {
+        return 0.0;
+    };
+    let d = v - rest_cov * weighted;
+    (rest_cov + own_cov)
+        .try_inverse()
+        .map_or(0.0, |m| (d.transpose() * m * d)[(0, 0)])
+}
+
 /// The paper's method over the newest rotation of the window.
 pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveError> {
     let sweep = window.sweep();
@@ -139,26 +164,39 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
     };
     let n = sweep.len();
     let trios = if n == 3 { 1 } else { n };
-    let mut info_sum = Matrix2::zeros();
-    let mut weighted = Vector2::zeros();
-    let mut good = 0;
+    let mut fixes: Vec<(Vector2<f64>, Matrix2<f64>)> = Vec::with_capacity(trios);
     for a in 0..trios {
         let (i, j, k) = (&sweep[a], &sweep[(a + 1) % n], &sweep[(a + 2) % n]);
         if let Some((v, info)) = trio_fix(i, j, k, period_s) {
             if info.iter().all(|x| x.is_finite()) {
-                info_sum += info;
-                weighted += info * v;
-                good += 1;
+                fixes.push((v, info));
             }
         }
     }
-    if good == 0 {
-        return Err(SolveError::DegenerateGeometry { hdop: f64::MAX });
+    let fuse = |fixes: &[(Vector2<f64>, Matrix2<f64>)]| -> Option<(Vector2<f64>, Matrix2<f64>)> {
+        let info_sum: Matrix2<f64> = fixes.iter().map(|(_, i)| i).sum();
+        let weighted: Vector2<f64> = fixes.iter().map(|(v, i)| i * v).sum();
+        let cov = info_sum.try_inverse()?;
+        Some((cov * weighted, cov))
+    };
+    // A trio whose fix is inconsistent with the fusion of the others (an
+    // ill-conditioned circle pair, or the vessel's motion within the rotation)
+    // would drag the mean along its narrow axis: drop the most inconsistent trio
+    // while any is, down to two.
+    while fixes.len() > 2 {
+        let worst = fixes
+            .iter()
+            .enumerate()
+            .map(|(a, _)| (a, leave_one_out_distance2(&fixes, a)))
+            .max_by(|x, y| x.1.total_cmp(&y.1));
+        match worst {
+            Some((a, d2)) if d2 > TRIO_CONSISTENCY_CHI2 => {
+                fixes.swap_remove(a);
+            }
+            _ => break,
+        }
     }
-    let cov = info_sum
-        .try_inverse()
-        .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
-    let position = cov * weighted;
+    let (position, cov) = fuse(&fixes).ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
     let d = drms(&cov);
     let hdop = d / bearing_error_scale_m(sweep, position, period_s);
     check_limits(d, hdop, cfg)?;
@@ -170,6 +208,8 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
         velocity: None,
         period_s,
         period_sigma_s: None,
+        turn_rate_rad_s: None,
+        antenna_rate_sample: None,
         hdop,
         chi2: None,
         dof: 0,

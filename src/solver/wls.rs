@@ -18,10 +18,10 @@ use std::f64::consts::TAU;
 
 use nalgebra::{Cholesky, Matrix2, SMatrix, SVector, Vector2};
 
-use super::geometry::{bearing, chi2_upper_quantile, wrap_centered};
+use super::geometry::{bearing, wrap_centered};
 use super::{
     bearing_error_scale_m, check_limits, distinct_sensors, drms, paper, period_from_window,
-    FitMotion, Hint, Observation, Solution, SolveError, Window,
+    FitMotion, Hint, Observation, RatePrior, Solution, SolveError, Window,
 };
 use crate::config::{Method, MotionModel, SolverConfig};
 use crate::sim::SPEED_OF_LIGHT_MPS;
@@ -47,16 +47,23 @@ const POSITION_TOLERANCE_M: f64 = 1e-8;
 /// `GROSS_OUTLIER_SIGMAS`) mark a hit as a gross outlier.
 const GROSS_OUTLIER_SHARE: f64 = 0.02;
 const GROSS_OUTLIER_SIGMAS: f64 = 50.0;
+/// Degrees of freedom a window must keep after any exclusion for its fix to stand.
+const MIN_DOF_AFTER_EXCLUSION: u32 = 2;
+/// A rate prior this tight (rad/s) needs no fresh samples from moving windows.
+const TIGHT_RATE_PRIOR_RAD_S: f64 = 1e-3;
 /// Turn-rate significance test: chi-square(1) upper quantile at 1 %.
 const TURN_SIGNIFICANCE_CHI2: f64 = 6.634_896_601_021_214;
 /// Velocity-significance test: chi-square(2) upper quantile at 1 %.
 const VELOCITY_SIGNIFICANCE_CHI2: f64 = 9.210_340_371_976_18;
 
 /// Which parameters a fit estimates; the rest are held at their start values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Model {
     pub motion: FitMotion,
     pub period_known: bool,
+    /// Ties the rate of turn to the beam rate: `r = 2 pi / P - antenna rate`, as a
+    /// pseudo-observation. Used only by [`FitMotion::ConstantTurn`].
+    pub rate_prior: Option<RatePrior>,
 }
 
 impl Model {
@@ -73,6 +80,15 @@ impl Model {
     #[must_use]
     pub fn unknowns(self) -> usize {
         self.active().iter().filter(|a| **a).count()
+    }
+
+    /// Pseudo-observations the model adds to the hits (the rate prior).
+    fn pseudo_observations(self) -> usize {
+        usize::from(self.motion == FitMotion::ConstantTurn && self.rate_prior.is_some())
+    }
+
+    fn with_motion(self, motion: FitMotion) -> Self {
+        Self { motion, ..self }
     }
 }
 
@@ -129,8 +145,9 @@ fn evaluate(
     obs: &[Observation],
     excluded: &[usize],
     theta: &Vec6,
-    active: [bool; NP],
+    model: Model,
 ) -> (f64, Mat6, Vec6) {
+    let active = model.active();
     let mut cost = 0.0;
     let mut n = Mat6::zeros();
     let mut rhs = Vec6::zeros();
@@ -153,6 +170,19 @@ fn evaluate(
                 n[(a, b)] += wa * g[b];
             }
         }
+    }
+    if let (true, Some(prior)) = (active[IR], model.rate_prior) {
+        // Beam rate = antenna rate + rate of turn.
+        let p = theta[IP];
+        let h = theta[IR] - (TAU / p - prior.rate_rad_s);
+        let w = 1.0 / (prior.sigma_rad_s * prior.sigma_rad_s);
+        let gp = if active[IP] { TAU / (p * p) } else { 0.0 };
+        cost += w * h * h;
+        rhs[IR] -= w * h;
+        rhs[IP] -= w * gp * h;
+        n[(IR, IR)] += w;
+        n[(IP, IR)] += w * gp;
+        n[(IP, IP)] += w * gp * gp;
     }
     for a in 0..NP {
         if active[a] {
@@ -190,7 +220,7 @@ fn fit(
     model: Model,
 ) -> Result<Fit, SolveError> {
     let active = model.active();
-    let (mut cost, mut normal, mut rhs) = evaluate(obs, excluded, &theta, active);
+    let (mut cost, mut normal, mut rhs) = evaluate(obs, excluded, &theta, model);
     let mut lambda = 0.0_f64;
     let mut iterations = 0;
     let mut converged = false;
@@ -215,7 +245,7 @@ fn fit(
         let mut candidate = theta + delta;
         candidate[ITN] = wrap_centered(candidate[ITN], candidate[IP]);
         let step_m = delta[IX].hypot(delta[IY]);
-        let (c2, n2, r2) = evaluate(obs, excluded, &candidate, active);
+        let (c2, n2, r2) = evaluate(obs, excluded, &candidate, model);
         if c2.is_finite() && c2 <= cost * (1.0 + 1e-12) + 1e-300 {
             theta = candidate;
             cost = c2;
@@ -268,12 +298,11 @@ fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) ->
 /// rotation) whose phase-matched residual cost over all hits is smallest.
 fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Vec6> {
     let obs = window.obs;
-    let active = model.active();
     let mut best: Option<(f64, Vec6)> = None;
     let mut consider = |pos: Vector2<f64>, vel: Vector2<f64>| {
         let mut theta = start_theta(pos, vel, period_s);
         theta[ITN] = phase_for(obs, &theta);
-        let (cost, _, _) = evaluate(obs, &[], &theta, active);
+        let (cost, _, _) = evaluate(obs, &[], &theta, model);
         if cost.is_finite() && best.as_ref().is_none_or(|(c, _)| cost < *c) {
             best = Some((cost, theta));
         }
@@ -372,7 +401,7 @@ fn kept_sensors(obs: &[Observation], excluded: &[usize]) -> usize {
 /// rotation: a spurious detection, or a hit from another radar. A start a few
 /// metres off gives residuals of milliseconds; these are tens of milliseconds and
 /// more, and would drag Gauss–Newton out of its basin before the chi-square test
-/// could see them. When more than a quarter of the hits look gross, or too few
+/// could see them. When more than a sixth of the hits look gross, or too few
 /// would be left to check the rest, the start is to blame, not the hits: the
 /// screen then fails and the caller tries another start.
 fn screen_gross_outliers(
@@ -394,7 +423,7 @@ fn screen_gross_outliers(
         return Ok(());
     }
     let left = obs.len() - excluded.len();
-    if 4 * gross > obs.len() || left <= model.unknowns() || kept_sensors(obs, excluded) < 3 {
+    if 6 * gross > obs.len() || left <= model.unknowns() || kept_sensors(obs, excluded) < 3 {
         excluded.truncate(before);
         return Err(SolveError::NoConvergence { iterations: 0 });
     }
@@ -402,7 +431,11 @@ fn screen_gross_outliers(
 }
 
 /// Fits `model` from `theta0`, then tests the residuals and excludes the worst hit
-/// until they are consistent, the exclusion budget is spent, or too little is left.
+/// until they are consistent. Exclusion is per sensor: every excluded hit must come
+/// from the same sensor (a sensor with a clock fault or a spoofed feed spoils each
+/// of its hits), at most `max_exclusions` of them. Residuals that need hits of two
+/// sensors removed mean the model does not fit the window (the vessel changed its
+/// rate of turn, say), and the window is reported, not patched.
 fn fit_with_integrity(
     window: &Window<'_>,
     theta0: Vec6,
@@ -412,41 +445,52 @@ fn fit_with_integrity(
 ) -> Result<Fit, SolveError> {
     let obs = window.obs;
     screen_gross_outliers(obs, &theta0, model, excluded)?;
+    let screened = excluded.len();
     let mut current = fit(obs, excluded, theta0, model)?;
     loop {
-        let m = obs.len() - excluded.len();
+        let m = obs.len() - excluded.len() + model.pseudo_observations();
         let n = model.unknowns();
         if m <= n {
             return Ok(current); // exactly determined: nothing to test
         }
         let dof = u32::try_from(m - n).unwrap_or(u32::MAX);
-        let threshold = chi2_upper_quantile(dof, cfg.integrity_false_alarm);
+        let threshold = cfg.integrity_thresholds.threshold(dof);
+        let failure = || SolveError::IntegrityFailure {
+            chi2: current.chi2,
+            threshold,
+            excluded: excluded.len(),
+        };
         if current.chi2 <= threshold {
+            // What was excluded must leave enough redundancy to trust the rest.
+            if !excluded.is_empty() && dof < MIN_DOF_AFTER_EXCLUSION {
+                return Err(failure());
+            }
             return Ok(current);
         }
-        let budget_left = excluded.len() < cfg.max_exclusions as usize;
-        let room = m - 1 > n;
-        match worst_hit(obs, excluded, &current, model) {
-            Some(i) if budget_left && room => {
-                excluded.push(i);
-                if kept_sensors(obs, excluded) < 3 {
-                    excluded.pop();
-                    return Err(SolveError::IntegrityFailure {
-                        chi2: current.chi2,
-                        threshold,
-                        excluded: excluded.len(),
-                    });
-                }
-                current = fit(obs, excluded, current.theta, model)?;
-            }
-            _ => {
-                return Err(SolveError::IntegrityFailure {
-                    chi2: current.chi2,
-                    threshold,
-                    excluded: excluded.len(),
-                })
-            }
+        let failure = SolveError::IntegrityFailure {
+            chi2: current.chi2,
+            threshold,
+            excluded: excluded.len(),
+        };
+        let raim = &excluded[screened..];
+        if raim.len() >= cfg.max_exclusions as usize || m - 1 <= n {
+            return Err(failure);
         }
+        let Some(i) = worst_hit(obs, excluded, &current, model) else {
+            return Err(failure);
+        };
+        if raim
+            .first()
+            .is_some_and(|&j| obs[j].sensor != obs[i].sensor)
+        {
+            return Err(failure);
+        }
+        excluded.push(i);
+        if kept_sensors(obs, excluded) < 3 {
+            excluded.pop();
+            return Err(failure);
+        }
+        current = fit(obs, excluded, current.theta, model)?;
     }
 }
 
@@ -459,6 +503,7 @@ fn choose_first_model(window: &Window<'_>, cfg: &SolverConfig) -> Model {
     let model = |motion| Model {
         motion,
         period_known: window.period_known,
+        rate_prior: window.antenna_rate,
     };
     // Motion needs the bearings to change between rotations: at least two sensors
     // seen twice and a spare observation beyond the unknowns.
@@ -530,49 +575,116 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
             }
         }
     }
-    let mut best = result?;
-    let turn_wanted = matches!(cfg.motion, MotionModel::Auto | MotionModel::ConstantTurn);
-    let turn = Model {
-        motion: FitMotion::ConstantTurn,
-        period_known,
+    let mut best = match result {
+        Ok(f) => f,
+        Err(e) => return Err(explain_failure(&window, &theta0, period_s, cfg, e)),
     };
-    if model.motion == FitMotion::ConstantVelocity
-        && turn_wanted
-        && obs.len() > turn.unknowns()
-        && (cfg.motion == MotionModel::ConstantTurn
-            || significant(&best, IVX, 2, VELOCITY_SIGNIFICANCE_CHI2))
-    {
-        // A moving vessel: let it turn, and keep the turn when the data need it.
-        let mut ex = excluded.clone();
-        if let Ok(f) = fit_with_integrity(&window, best.theta, turn, cfg, &mut ex) {
-            if cfg.motion == MotionModel::ConstantTurn
-                || significant(&f, IR, 1, TURN_SIGNIFICANCE_CHI2)
-            {
-                best = f;
-                excluded = ex;
-                model = turn;
+    let mut sample = None;
+    match model.motion {
+        FitMotion::ConstantVelocity => {
+            let moving = significant(&best, IVX, 2, VELOCITY_SIGNIFICANCE_CHI2);
+            let turn = model.with_motion(FitMotion::ConstantTurn);
+            let turn_wanted = match cfg.motion {
+                MotionModel::ConstantTurn => true,
+                MotionModel::Auto => moving,
+                _ => false,
+            };
+            if turn_wanted && obs.len() > turn.unknowns() {
+                // What this window alone says of the turn (and so of the antenna
+                // rate), unless the emitter's antenna rate is already well known.
+                let prior_is_tight = window
+                    .antenna_rate
+                    .is_some_and(|p| p.sigma_rad_s <= TIGHT_RATE_PRIOR_RAD_S);
+                let mut free_fit = None;
+                if !prior_is_tight {
+                    let free = Model {
+                        rate_prior: None,
+                        ..turn
+                    };
+                    let mut ex = excluded.clone();
+                    if let Ok(f) = fit_with_integrity(&window, best.theta, free, cfg, &mut ex) {
+                        sample = antenna_rate_sample(&f, obs.len() - ex.len());
+                        free_fit = Some((f, ex, free));
+                    }
+                }
+                if turn.rate_prior.is_some() {
+                    let start = free_fit.as_ref().map_or(best.theta, |(f, _, _)| f.theta);
+                    let mut ex = excluded.clone();
+                    if let Ok(f) = fit_with_integrity(&window, start, turn, cfg, &mut ex) {
+                        best = f;
+                        excluded = ex;
+                        model = turn;
+                    }
+                } else if let Some((f, ex, free)) = free_fit {
+                    if cfg.motion == MotionModel::ConstantTurn
+                        || significant(&f, IR, 1, TURN_SIGNIFICANCE_CHI2)
+                    {
+                        best = f;
+                        excluded = ex;
+                        model = free;
+                    }
+                }
+            } else if cfg.motion == MotionModel::Auto && !moving {
+                // A velocity the data do not need only adds variance: hold still.
+                let simpler = model.with_motion(FitMotion::Static);
+                let mut theta = best.theta;
+                theta[IVX] = 0.0;
+                theta[IVY] = 0.0;
+                let mut ex = excluded.clone();
+                if let Ok(f) = fit_with_integrity(&window, theta, simpler, cfg, &mut ex) {
+                    best = f;
+                    excluded = ex;
+                    model = simpler;
+                }
             }
         }
-    } else if model.motion == FitMotion::ConstantVelocity
-        && cfg.motion == MotionModel::Auto
-        && !significant(&best, IVX, 2, VELOCITY_SIGNIFICANCE_CHI2)
-    {
-        // A velocity the data do not need only adds variance: hold still.
-        let simpler = Model {
-            motion: FitMotion::Static,
-            period_known,
-        };
-        let mut theta = best.theta;
-        theta[IVX] = 0.0;
-        theta[IVY] = 0.0;
-        let mut ex = excluded.clone();
-        if let Ok(f) = fit_with_integrity(&window, theta, simpler, cfg, &mut ex) {
-            best = f;
-            excluded = ex;
-            model = simpler;
-        }
+        FitMotion::Static | FitMotion::ConstantTurn | FitMotion::Snapshot => {}
     }
-    finish(&window, best, model, excluded, cfg)
+    if model.motion == FitMotion::Static {
+        // A vessel that holds still does not turn: its beam rate is the antenna's.
+        sample = antenna_rate_sample(&best, obs.len() - excluded.len());
+    }
+    finish(&window, best, model, excluded, sample, cfg)
+}
+
+/// Why no start converged: near a singular geometry (collinear sensors, a danger
+/// circle) the information at the starting point is nearly singular, and that is
+/// the answer to give; otherwise the fit's own error stands.
+fn explain_failure(
+    window: &Window<'_>,
+    theta0: &Vec6,
+    period_s: f64,
+    cfg: &SolverConfig,
+    error: SolveError,
+) -> SolveError {
+    let position = Vector2::new(theta0[IX], theta0[IY]);
+    let model = Model {
+        motion: FitMotion::Static,
+        period_known: window.period_known,
+        rate_prior: None,
+    };
+    let hdop = crlb(window.obs, position, Vector2::zeros(), period_s, model)
+        .map_or(f64::MAX, |c| {
+            drms(&c) / bearing_error_scale_m(window.obs, position, period_s)
+        });
+    if !(hdop <= cfg.max_hdop) {
+        SolveError::DegenerateGeometry {
+            hdop: if hdop.is_finite() { hdop } else { f64::MAX },
+        }
+    } else {
+        error
+    }
+}
+
+/// The antenna rate (rad/s) implied by a fit without a rate prior, and its
+/// variance: `2 pi / P - r`. Successive windows share most of their hits, so the
+/// variance is scaled up by the hits in the window: the samples of one window's
+/// worth of fixes then carry the information of one window, not of each.
+fn antenna_rate_sample(fit: &Fit, hits: usize) -> Option<(f64, f64)> {
+    let p = fit.theta[IP];
+    let dp = -TAU / (p * p);
+    let var = dp * dp * fit.cov[(IP, IP)] + fit.cov[(IR, IR)] + 2.0 * dp * fit.cov[(IP, IR)];
+    (fit.cov[(IP, IP)] > 0.0 && var > 0.0).then(|| (TAU / p - fit.theta[IR], var * hits as f64))
 }
 
 fn finish(
@@ -580,6 +692,7 @@ fn finish(
     fit: Fit,
     model: Model,
     excluded: Vec<usize>,
+    antenna_rate_sample: Option<(f64, f64)>,
     cfg: &SolverConfig,
 ) -> Result<Solution, SolveError> {
     let position = Vector2::new(fit.theta[IX], fit.theta[IY]);
@@ -596,7 +709,8 @@ fn finish(
     let hdop = d / bearing_error_scale_m(&used, position, period_s);
     check_limits(d, hdop, cfg)?;
     let m = used.len();
-    let dof = u32::try_from(m.saturating_sub(model.unknowns())).unwrap_or(u32::MAX);
+    let dof = u32::try_from((m + model.pseudo_observations()).saturating_sub(model.unknowns()))
+        .unwrap_or(u32::MAX);
     Ok(Solution {
         method: Method::Wls,
         motion: model.motion,
@@ -610,6 +724,8 @@ fn finish(
         }),
         period_s,
         period_sigma_s: (!model.period_known).then(|| fit.cov[(IP, IP)].max(0.0).sqrt()),
+        turn_rate_rad_s: (model.motion == FitMotion::ConstantTurn).then_some(fit.theta[IR]),
+        antenna_rate_sample,
         hdop,
         chi2: Some(fit.chi2),
         dof,
@@ -633,7 +749,7 @@ pub fn crlb(
 ) -> Option<Matrix2<f64>> {
     let mut theta = start_theta(position_m, velocity_mps, period_s);
     theta[ITN] = phase_for(obs, &theta);
-    let (_, normal, _) = evaluate(obs, &[], &theta, model.active());
+    let (_, normal, _) = evaluate(obs, &[], &theta, model);
     let inv = Cholesky::new(normal)?.inverse();
     let block = inv.fixed_view::<2, 2>(IX, IX).into_owned();
     block.iter().all(|x| x.is_finite()).then_some(block)
@@ -680,6 +796,7 @@ pub fn crlb_for_geometry(
     let model = Model {
         motion: FitMotion::Static,
         period_known: period_known || rotations < 2,
+        rate_prior: None,
     };
     crlb(&obs, position_m, Vector2::zeros(), period_s, model)
 }
