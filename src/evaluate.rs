@@ -320,9 +320,6 @@ fn run_one(sc: &Scenario, case: &Case, stats: &mut CaseStats) {
                     },
                 );
                 let Some(bound) = bound else { continue };
-                if std::env::var("BEAMFIX_TRACE").is_ok() {
-                    eprintln!("fix t {:.1} err {:.3} drms {:.3} crlb {:.3} hits {} motion {:?} rot {:.2} est {:?} chi2 {:?} dof {} excl {}", (fix.t_ns - sc.simulation.start_ns) as f64 / 1e9, err.norm(), fix.solution.drms_m(), drms(&bound), used.len(), fix.solution.motion, truth.turn_rate_rad_s.to_degrees(), fix.solution.turn_rate_rad_s.map(|r| (r.to_degrees()*100.0).round()/100.0), fix.solution.chi2.map(|c| c.round()), fix.solution.dof, fix.solution.excluded.len());
-                }
                 let e2 = err.norm_squared();
                 let c = drms(&bound).powi(2);
                 stats.fixes += 1;

@@ -43,12 +43,23 @@ const IR: usize = 6;
 const MAX_ITERATIONS: u32 = 30;
 /// A step shorter than this (metres) ends the iteration.
 const POSITION_TOLERANCE_M: f64 = 1e-8;
+/// An accepted step that was to lower the cost (a chi-square) by less than this
+/// ends the iteration: the next one would move the estimate by a millionth of
+/// its standard deviation.
+const COST_TOLERANCE: f64 = 1e-6;
+/// A previous fix moving faster than this (m/s) starts the next window's fit with
+/// a velocity.
+const HINT_MOVING_MPS: f64 = 0.2;
 /// Residuals at the start beyond this share of a period (and beyond
 /// `GROSS_OUTLIER_SIGMAS`) mark a hit as a gross outlier.
-const GROSS_OUTLIER_SHARE: f64 = 0.02;
+const GROSS_OUTLIER_SHARE: f64 = 0.05;
 const GROSS_OUTLIER_SIGMAS: f64 = 50.0;
 /// Degrees of freedom a window must keep after any exclusion for its fix to stand.
-const MIN_DOF_AFTER_EXCLUSION: u32 = 2;
+const MIN_DOF_AFTER_EXCLUSION: u32 = 3;
+/// A starting point whose cost is at most this per hit (residuals of ten sigma,
+/// where one spurious hit costs a million) needs no other candidates and has no
+/// gross outliers to screen.
+const GOOD_START_CHI2_PER_HIT: f64 = 100.0;
 /// A rate prior this tight (rad/s) needs no fresh samples from moving windows.
 const TIGHT_RATE_PRIOR_RAD_S: f64 = 1e-3;
 /// Turn-rate significance test: chi-square(1) upper quantile at 1 %.
@@ -100,6 +111,8 @@ struct Fit {
     cov: Mat6,
     chi2: f64,
     iterations: u32,
+    /// Rao's score statistic for the parameters of the `score_for` model.
+    score: Option<f64>,
 }
 
 /// Residual (seconds) and gradient of the predicted hit time for one observation.
@@ -119,10 +132,12 @@ fn residual_and_gradient(o: &Observation, theta: &Vec6) -> (f64, [f64; NP]) {
     let dy = o.pos_m.y - qy;
     // A vessel on top of a sensor sees no bearing; keep the gradient finite.
     let rho2 = (dx * dx + dy * dy).max(1e-6);
-    let u = dx.atan2(dy) / TAU;
+    // libm's atan2 (correctly rounded to within an ulp, like the system one)
+    // skips the system library's errno wrapper, a quarter of the solver's time.
+    let u = libm::atan2(dx, dy) / TAU;
     let delay = rho2.sqrt() / SPEED_OF_LIGHT_MPS;
     let pred0 = tn + p * u + delay;
-    let k = ((t - pred0) / p).round();
+    let k = round_fast((t - pred0) / p);
     let resid = t - (pred0 + k * p);
     let c = p / (TAU * rho2);
     let (gx, gy) = (-c * dy, c * dx);
@@ -140,6 +155,19 @@ fn residual_and_gradient(o: &Observation, theta: &Vec6) -> (f64, [f64; NP]) {
     )
 }
 
+/// Rounds to the nearest integer (ties to even) for |x| < 2^51 by the
+/// add-and-subtract trick: `f64::round` compiles to a library call on baseline
+/// x86-64, and this sits in the innermost loop.
+#[inline]
+fn round_fast(x: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
+    if x.abs() < 4.0e15 {
+        (x + MAGIC) - MAGIC
+    } else {
+        x.round()
+    }
+}
+
 /// Cost, normal matrix and right-hand side at `theta`, over the non-excluded hits.
 fn evaluate(
     obs: &[Observation],
@@ -147,28 +175,46 @@ fn evaluate(
     theta: &Vec6,
     model: Model,
 ) -> (f64, Mat6, Vec6) {
-    let active = model.active();
+    evaluate_with(obs, excluded, theta, model, model.active())
+}
+
+/// [`evaluate`] with the normal equations accumulated for the parameters of
+/// `active`, which may be a superset of the model's (for a score test).
+fn evaluate_with(
+    obs: &[Observation],
+    excluded: &[usize],
+    theta: &Vec6,
+    model: Model,
+    active: [bool; NP],
+) -> (f64, Mat6, Vec6) {
+    // Plain arrays with constant bounds: the compiler unrolls the accumulation
+    // and drops the bounds checks; inactive parameters have a zero gradient.
+    let mask: [f64; NP] = std::array::from_fn(|a| if active[a] { 1.0 } else { 0.0 });
     let mut cost = 0.0;
-    let mut n = Mat6::zeros();
-    let mut rhs = Vec6::zeros();
+    let mut acc = [[0.0f64; NP]; NP];
+    let mut rhs_acc = [0.0f64; NP];
     for (i, o) in obs.iter().enumerate() {
         if !excluded.is_empty() && excluded.contains(&i) {
             continue;
         }
-        let (r, mut g) = residual_and_gradient(o, theta);
-        for (a, on) in active.iter().enumerate() {
-            if !on {
-                g[a] = 0.0;
-            }
-        }
+        let (r, g_full) = residual_and_gradient(o, theta);
         let w = 1.0 / (o.sigma_s * o.sigma_s);
+        let g: [f64; NP] = std::array::from_fn(|a| g_full[a] * mask[a]);
         cost += w * r * r;
         for a in 0..NP {
             let wa = w * g[a];
-            rhs[a] += wa * r;
+            rhs_acc[a] += wa * r;
             for b in a..NP {
-                n[(a, b)] += wa * g[b];
+                acc[a][b] += wa * g[b];
             }
+        }
+    }
+    let mut n = Mat6::zeros();
+    let mut rhs = Vec6::zeros();
+    for a in 0..NP {
+        rhs[a] = rhs_acc[a];
+        for b in a..NP {
+            n[(a, b)] = acc[a][b];
         }
     }
     if let (true, Some(prior)) = (active[IR], model.rate_prior) {
@@ -196,31 +242,91 @@ fn evaluate(
     (cost, n, rhs)
 }
 
-/// The beam-north instant that best fits the rest of `theta`: the circular mean of
-/// the residuals with `t_N = 0`, centred on zero.
-fn phase_for(obs: &[Observation], theta: &Vec6) -> f64 {
+/// The beam-north instant that best fits the rest of `theta` (the mean of the
+/// residuals at `t_N = 0`, taken modulo the period, centred on zero) and the cost
+/// there, from one pass over the hits.
+fn phase_and_cost(obs: &[Observation], theta: &Vec6) -> (f64, f64) {
     let mut th = *theta;
     th[ITN] = 0.0;
     let p = th[IP];
-    let (mut s, mut c) = (0.0, 0.0);
-    for o in obs {
-        let (r, _) = residual_and_gradient(o, &th);
-        let (sin, cos) = (TAU * r / p).sin_cos();
-        s += sin;
-        c += cos;
+    let mut r0 = [0.0f64; 64];
+    if obs.is_empty() || obs.len() > r0.len() {
+        // Windows are far smaller; this only keeps the function total.
+        let tn = obs.first().map_or(0.0, |o| residual_and_gradient(o, &th).0);
+        th[ITN] = tn;
+        let (cost, _, _) = evaluate(
+            obs,
+            &[],
+            &th,
+            Model {
+                motion: FitMotion::Static,
+                period_known: true,
+                rate_prior: None,
+            },
+        );
+        return (wrap_centered(tn, p), cost);
     }
-    wrap_centered(p * s.atan2(c) / TAU, p)
+    for (slot, o) in r0.iter_mut().zip(obs) {
+        *slot = residual_and_gradient(o, &th).0;
+    }
+    let r0 = &r0[..obs.len()];
+    // Residuals wrap at the period: average their offsets from the first one.
+    let reference = r0[0];
+    let mean_offset = r0
+        .iter()
+        .map(|r| wrap_centered(r - reference, p))
+        .sum::<f64>()
+        / r0.len() as f64;
+    let tn = wrap_centered(reference + mean_offset, p);
+    let cost = obs
+        .iter()
+        .zip(r0)
+        .map(|(o, r)| {
+            let e = wrap_centered(r - tn, p);
+            e * e / (o.sigma_s * o.sigma_s)
+        })
+        .sum();
+    (tn, cost)
 }
 
-/// Levenberg–Marquardt from `theta`.
+/// The beam-north instant that best fits the rest of `theta`.
+fn phase_for(obs: &[Observation], theta: &Vec6) -> f64 {
+    phase_and_cost(obs, theta).0
+}
+
+/// The normal equations of `model` cut out of a superset's: rows and columns of
+/// the parameters the model holds fixed become the identity.
+fn restrict(normal: &Mat6, rhs: &Vec6, active: [bool; NP]) -> (Mat6, Vec6) {
+    let mut n = *normal;
+    let mut r = *rhs;
+    for a in 0..NP {
+        if !active[a] {
+            for b in 0..NP {
+                n[(a, b)] = 0.0;
+                n[(b, a)] = 0.0;
+            }
+            n[(a, a)] = 1.0;
+            r[a] = 0.0;
+        }
+    }
+    (n, r)
+}
+
+/// Levenberg–Marquardt from `theta`. When `score_for` names a richer model, the
+/// fit also returns Rao's score statistic for its extra parameters at the
+/// solution, from the same passes over the hits.
 fn fit(
     obs: &[Observation],
     excluded: &[usize],
     mut theta: Vec6,
     model: Model,
+    score_for: Option<Model>,
 ) -> Result<Fit, SolveError> {
     let active = model.active();
-    let (mut cost, mut normal, mut rhs) = evaluate(obs, excluded, &theta, model);
+    let accumulate = score_for.map_or(active, |m| m.active());
+    let (mut cost, mut sup_normal, mut sup_rhs) =
+        evaluate_with(obs, excluded, &theta, model, accumulate);
+    let (mut normal, mut rhs) = restrict(&sup_normal, &sup_rhs, active);
     let mut lambda = 0.0_f64;
     let mut iterations = 0;
     let mut converged = false;
@@ -245,12 +351,23 @@ fn fit(
         let mut candidate = theta + delta;
         candidate[ITN] = wrap_centered(candidate[ITN], candidate[IP]);
         let step_m = delta[IX].hypot(delta[IY]);
-        let (c2, n2, r2) = evaluate(obs, excluded, &candidate, model);
+        // Gauss–Newton's predicted decrease of the cost (chi-square units).
+        let predicted_decrease = delta.dot(&rhs);
+        if lambda == 0.0 && predicted_decrease.abs() < COST_TOLERANCE {
+            // The step changes the fit by a millionth of a sigma: take it
+            // without another pass (the normal matrix is the same to that order).
+            theta = candidate;
+            cost = (cost - predicted_decrease).max(0.0);
+            converged = true;
+            break;
+        }
+        let (c2, n2, r2) = evaluate_with(obs, excluded, &candidate, model, accumulate);
         if c2.is_finite() && c2 <= cost * (1.0 + 1e-12) + 1e-300 {
             theta = candidate;
             cost = c2;
-            normal = n2;
-            rhs = r2;
+            sup_normal = n2;
+            sup_rhs = r2;
+            (normal, rhs) = restrict(&sup_normal, &sup_rhs, active);
             lambda = if lambda > 1e-6 { lambda * 0.1 } else { 0.0 };
             if step_m < POSITION_TOLERANCE_M {
                 converged = true;
@@ -271,20 +388,32 @@ fn fit(
     if !converged {
         return Err(SolveError::NoConvergence { iterations });
     }
-    let cov = Cholesky::new(normal)
+    let mut cov = Cholesky::new(normal)
         .map(|c| c.inverse())
         .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
-    let mut cov = cov;
     for (i, on) in active.iter().enumerate() {
         if !on {
             cov[(i, i)] = 0.0;
         }
     }
+    let score = score_for.map(|_| {
+        // The model's own parameters are at their optimum (their gradient is
+        // ~0), so the quadratic form measures the extra parameters' pull.
+        let (n, r) = (sup_normal, sup_rhs);
+        let mut n = n;
+        for a in 0..NP {
+            if !accumulate[a] {
+                n[(a, a)] = 1.0;
+            }
+        }
+        Cholesky::new(n).map_or(f64::INFINITY, |c| r.dot(&c.solve(&r)))
+    });
     Ok(Fit {
         theta,
         cov,
         chi2: cost,
         iterations,
+        score,
     })
 }
 
@@ -296,15 +425,15 @@ fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) ->
 
 /// The starting point: the candidate (hint, or a closed-form trio of the newest
 /// rotation) whose phase-matched residual cost over all hits is smallest.
-fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Vec6> {
+fn initial(window: &Window<'_>, period_s: f64) -> Option<(f64, Vec6)> {
     let obs = window.obs;
     let mut best: Option<(f64, Vec6)> = None;
-    let mut consider = |pos: Vector2<f64>, vel: Vector2<f64>| {
+    let consider = |best: &mut Option<(f64, Vec6)>, pos: Vector2<f64>, vel: Vector2<f64>| {
         let mut theta = start_theta(pos, vel, period_s);
-        theta[ITN] = phase_for(obs, &theta);
-        let (cost, _, _) = evaluate(obs, &[], &theta, model);
+        let (tn, cost) = phase_and_cost(obs, &theta);
+        theta[ITN] = tn;
         if cost.is_finite() && best.as_ref().is_none_or(|(c, _)| cost < *c) {
-            best = Some((cost, theta));
+            *best = Some((cost, theta));
         }
     };
     if let Some(Hint {
@@ -312,7 +441,14 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Vec6> {
         velocity_mps,
     }) = window.hint
     {
-        consider(position_m, velocity_mps);
+        consider(&mut best, position_m, velocity_mps);
+        // A hint whose residuals are a few sigma is start enough.
+        if best
+            .as_ref()
+            .is_some_and(|(c, _)| *c <= GOOD_START_CHI2_PER_HIT * obs.len() as f64)
+        {
+            return best;
+        }
     }
     let sweep = window.sweep();
     let n = sweep.len();
@@ -324,7 +460,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Vec6> {
         for start in 0..n {
             let (i, j, k) = (start, (start + third) % n, (start + 2 * third) % n);
             if let Some((v, _)) = paper::trio_fix(&sweep[i], &sweep[j], &sweep[k], period_s) {
-                consider(v, Vector2::zeros());
+                consider(&mut best, v, Vector2::zeros());
                 tried += 1;
                 if tried == 2 {
                     break;
@@ -332,7 +468,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Vec6> {
             }
         }
     }
-    best.map(|(_, theta)| theta)
+    best
 }
 
 /// Exhaustive restarts from every trio of the newest rotation, for windows whose
@@ -431,7 +567,8 @@ fn screen_gross_outliers(
 }
 
 /// Fits `model` from `theta0`, then tests the residuals and excludes the worst hit
-/// until they are consistent. Exclusion is per sensor: every excluded hit must come
+/// until they are consistent. `screen` first removes gross outliers at `theta0`;
+/// a start that is a converged fit, or whose residuals are all small, has none. Exclusion is per sensor: every excluded hit must come
 /// from the same sensor (a sensor with a clock fault or a spoofed feed spoils each
 /// of its hits), at most `max_exclusions` of them. Residuals that need hits of two
 /// sensors removed mean the model does not fit the window (the vessel changed its
@@ -442,11 +579,17 @@ fn fit_with_integrity(
     model: Model,
     cfg: &SolverConfig,
     excluded: &mut Vec<usize>,
+    screen: bool,
 ) -> Result<Fit, SolveError> {
     let obs = window.obs;
-    screen_gross_outliers(obs, &theta0, model, excluded)?;
+    if screen {
+        screen_gross_outliers(obs, &theta0, model, excluded)?;
+    }
     let screened = excluded.len();
-    let mut current = fit(obs, excluded, theta0, model)?;
+    // A static fit carries the score test for a velocity at no extra pass.
+    let score_for =
+        (model.motion == FitMotion::Static).then(|| model.with_motion(FitMotion::ConstantVelocity));
+    let mut current = fit(obs, excluded, theta0, model, score_for)?;
     loop {
         let m = obs.len() - excluded.len() + model.pseudo_observations();
         let n = model.unknowns();
@@ -490,7 +633,7 @@ fn fit_with_integrity(
             excluded.pop();
             return Err(failure);
         }
-        current = fit(obs, excluded, current.theta, model)?;
+        current = fit(obs, excluded, current.theta, model, score_for)?;
     }
 }
 
@@ -499,30 +642,63 @@ fn repeated_sensors(obs: &[Observation]) -> usize {
     obs.len() - distinct_sensors(obs)
 }
 
+/// The motion model the first fit uses: the configured one when the window can
+/// show motion (two sensors seen twice, a spare hit beyond the unknowns), and in
+/// `auto` mode a static fit only when the vessel held still at its previous fix (a
+/// rate of turn is never fitted first: at zero velocity it has no effect).
 fn choose_first_model(window: &Window<'_>, cfg: &SolverConfig) -> Model {
-    let model = |motion| Model {
-        motion,
+    let base = Model {
+        motion: FitMotion::Static,
         period_known: window.period_known,
         rate_prior: window.antenna_rate,
     };
-    // Motion needs the bearings to change between rotations: at least two sensors
-    // seen twice and a spare observation beyond the unknowns.
-    let repeated = repeated_sensors(window.obs);
-    let m = window.obs.len();
-    let observable = |motion| repeated >= 2 && m > model(motion).unknowns();
-    // A rate of turn is fitted only from a moving solution (at zero velocity it
-    // has no effect on the hits), so every cascade starts without one.
-    let wanted = match cfg.motion {
-        MotionModel::Static => FitMotion::Static,
-        MotionModel::ConstantVelocity | MotionModel::ConstantTurn | MotionModel::Auto => {
-            FitMotion::ConstantVelocity
-        }
-    };
-    if wanted != FitMotion::Static && observable(wanted) {
-        model(wanted)
-    } else {
-        model(FitMotion::Static)
+    let cv = base.with_motion(FitMotion::ConstantVelocity);
+    if !motion_observable(window.obs, cv) {
+        return base;
     }
+    let hint_moving = window
+        .hint
+        .is_some_and(|h| h.velocity_mps.norm() > HINT_MOVING_MPS);
+    let ct = base.with_motion(FitMotion::ConstantTurn);
+    let prior_is_tight = window
+        .antenna_rate
+        .is_some_and(|p| p.sigma_rad_s <= TIGHT_RATE_PRIOR_RAD_S);
+    if matches!(cfg.motion, MotionModel::Auto | MotionModel::ConstantTurn)
+        && hint_moving
+        && prior_is_tight
+        && obs_exceed(window.obs, ct)
+    {
+        // The antenna rate is known, so the turn costs no precision: fit it at
+        // once rather than through the constant-velocity model.
+        return ct;
+    }
+    match cfg.motion {
+        MotionModel::Static => base,
+        MotionModel::ConstantVelocity | MotionModel::ConstantTurn => cv,
+        // With no previous fix, motion is the safer guess: a static fit of a
+        // moving vessel can pass its residual test on a short window.
+        MotionModel::Auto if hint_moving || window.hint.is_none() => cv,
+        MotionModel::Auto => base,
+    }
+}
+
+fn motion_observable(obs: &[Observation], model: Model) -> bool {
+    repeated_sensors(obs) >= 2 && obs_exceed(obs, model)
+}
+
+fn obs_exceed(obs: &[Observation], model: Model) -> bool {
+    obs.len() > model.unknowns()
+}
+
+/// Rao's score statistic for a velocity at a static solution: chi-square with two
+/// degrees of freedom when the vessel holds still. The fit computes it on its way
+/// (otherwise it costs one pass), where the equivalent Wald test would cost a
+/// whole fit.
+fn velocity_score(obs: &[Observation], excluded: &[usize], fit: &Fit, cv: Model) -> f64 {
+    fit.score.unwrap_or_else(|| {
+        let (_, normal, rhs) = evaluate(obs, excluded, &fit.theta, cv);
+        Cholesky::new(normal).map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
+    })
 }
 
 /// Whether `count` (1 or 2) parameters from `first` differ from zero by more than
@@ -560,18 +736,45 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
     if obs.len() < model.unknowns() {
         return Err(SolveError::TooFewSensors { needed: 3, got });
     }
-    let theta0 = initial(&window, period_s, model)
-        .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
+    let (start_cost, theta0) =
+        initial(&window, period_s).ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
+    let clean_start = start_cost <= GOOD_START_CHI2_PER_HIT * obs.len() as f64;
     let mut excluded = Vec::new();
-    let mut result = fit_with_integrity(&window, theta0, model, cfg, &mut excluded);
+    let mut result = fit_with_integrity(&window, theta0, model, cfg, &mut excluded, !clean_start);
+    if result.is_err() && model.motion == FitMotion::ConstantTurn {
+        // The quick path for a turning vessel failed: take the general one.
+        model = model.with_motion(FitMotion::ConstantVelocity);
+        excluded.clear();
+        result = fit_with_integrity(&window, theta0, model, cfg, &mut excluded, !clean_start);
+    }
     if result.is_err() {
         // The start may have been in the wrong basin: try every trio once.
         for theta in restart_candidates(&window, period_s) {
             let mut ex = Vec::new();
-            if let Ok(f) = fit_with_integrity(&window, theta, model, cfg, &mut ex) {
+            if let Ok(f) = fit_with_integrity(&window, theta, model, cfg, &mut ex, true) {
                 excluded = ex;
                 result = Ok(f);
                 break;
+            }
+        }
+    }
+    if cfg.motion == MotionModel::Auto && model.motion == FitMotion::Static {
+        // Does the vessel move? A static fit that fails, or whose score test for a
+        // velocity is significant, says so.
+        let cv = model.with_motion(FitMotion::ConstantVelocity);
+        let moving = motion_observable(obs, cv)
+            && result.as_ref().map_or(true, |f| {
+                velocity_score(obs, &excluded, f, cv) > VELOCITY_SIGNIFICANCE_CHI2
+            });
+        if moving {
+            let (start, screen) = result
+                .as_ref()
+                .map_or((theta0, !clean_start), |f| (f.theta, false));
+            let mut ex = Vec::new();
+            if let Ok(f) = fit_with_integrity(&window, start, cv, cfg, &mut ex, screen) {
+                result = Ok(f);
+                excluded = ex;
+                model = cv;
             }
         }
     }
@@ -602,7 +805,9 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
                         ..turn
                     };
                     let mut ex = excluded.clone();
-                    if let Ok(f) = fit_with_integrity(&window, best.theta, free, cfg, &mut ex) {
+                    if let Ok(f) =
+                        fit_with_integrity(&window, best.theta, free, cfg, &mut ex, false)
+                    {
                         sample = antenna_rate_sample(&f, obs.len() - ex.len());
                         free_fit = Some((f, ex, free));
                     }
@@ -610,7 +815,7 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
                 if turn.rate_prior.is_some() {
                     let start = free_fit.as_ref().map_or(best.theta, |(f, _, _)| f.theta);
                     let mut ex = excluded.clone();
-                    if let Ok(f) = fit_with_integrity(&window, start, turn, cfg, &mut ex) {
+                    if let Ok(f) = fit_with_integrity(&window, start, turn, cfg, &mut ex, false) {
                         best = f;
                         excluded = ex;
                         model = turn;
@@ -631,7 +836,7 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
                 theta[IVX] = 0.0;
                 theta[IVY] = 0.0;
                 let mut ex = excluded.clone();
-                if let Ok(f) = fit_with_integrity(&window, theta, simpler, cfg, &mut ex) {
+                if let Ok(f) = fit_with_integrity(&window, theta, simpler, cfg, &mut ex, false) {
                     best = f;
                     excluded = ex;
                     model = simpler;
@@ -640,8 +845,13 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
         }
         FitMotion::Static | FitMotion::ConstantTurn | FitMotion::Snapshot => {}
     }
-    if model.motion == FitMotion::Static {
-        // A vessel that holds still does not turn: its beam rate is the antenna's.
+    if model.motion == FitMotion::Static
+        && cfg.motion == MotionModel::Auto
+        && motion_observable(obs, model.with_motion(FitMotion::ConstantVelocity))
+    {
+        // A vessel shown to hold still does not turn: its beam rate is the
+        // antenna's. (A static fit of a window too short to show motion says
+        // nothing of the sort.)
         sample = antenna_rate_sample(&best, obs.len() - excluded.len());
     }
     finish(&window, best, model, excluded, sample, cfg)
