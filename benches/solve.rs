@@ -65,6 +65,7 @@ fn bench(c: &mut Criterion) {
         period_known: false,
         hint: None,
         antenna_rate: None,
+        want_antenna_sample: false,
     };
     let warm = Window {
         hint: Some(Hint {
@@ -102,6 +103,7 @@ fn bench(c: &mut Criterion) {
             rate_rad_s: std::f64::consts::TAU / 2.4,
             sigma_rad_s: 1e-4,
         }),
+        want_antenna_sample: false,
     };
     let mut g = c.benchmark_group("solve_6_sensors_moving");
     g.bench_function("wls_warm", |b| {

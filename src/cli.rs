@@ -80,6 +80,23 @@ pub struct LocateArgs {
 pub enum BenchCommand {
     /// Monte Carlo accuracy of both methods against the Cramér–Rao bound.
     Accuracy(crate::evaluate::AccuracyArgs),
+    /// Throughput of `locate` (decode, group, solve, encode), single-threaded.
+    Locate(LocateBenchArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct LocateBenchArgs {
+    /// Copies of the Rhine scenario's vessels (each with its own emitter id).
+    #[arg(long, default_value_t = 10)]
+    pub fleet_copies: usize,
+    /// Simulated seconds.
+    #[arg(long, default_value_t = 1800.0)]
+    pub duration_s: f64,
+    #[arg(long)]
+    pub method: Option<Method>,
+    /// Also write the generated hits here, for `time beamfix locate --input FILE`.
+    #[arg(long)]
+    pub write_hits: Option<PathBuf>,
 }
 
 /// Loads a config file, or the embedded default.
@@ -178,6 +195,7 @@ pub fn locate_stream(
     let mut decoder = Decoder::new();
     let mut summary = LocateSummary::default();
     let mut line = Vec::with_capacity(256);
+    let mut out_line = Vec::with_capacity(1024);
     let mut newest_ns = i64::MIN;
     let mut bad = 0_u64;
     let mut reject =
@@ -217,8 +235,9 @@ pub fn locate_stream(
                 match out {
                     Output::Fix(fix) => {
                         summary.fixes += 1;
-                        serde_json::to_writer(&mut *output, &FixRecord::new(&fix, net))?;
-                        output.write_all(b"\n")?;
+                        out_line.clear();
+                        FixRecord::new(&fix, net).write_line(&mut out_line);
+                        output.write_all(&out_line)?;
                     }
                     Output::NoFix(nofix) => {
                         *summary.nofixes.entry(nofix.error.reason()).or_default() += 1;
@@ -242,6 +261,56 @@ pub fn locate_stream(
     }
     output.flush()?;
     Ok(summary)
+}
+
+/// The Rhine scenario with its vessels copied `copies` times, each copy with its
+/// own emitter id and a different point along its track.
+pub fn fleet_scenario(copies: usize, duration_s: f64) -> Result<Scenario> {
+    let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT)?;
+    sc.simulation.duration_s = duration_s;
+    let originals = sc.vessels.clone();
+    sc.vessels.clear();
+    for c in 0..copies.max(1) {
+        for v in &originals {
+            let mut v = v.clone();
+            v.emitter = crate::model::EmitterId::new(&format!("{}-{c}", v.emitter));
+            v.start_offset_s += 37.0 * c as f64;
+            sc.vessels.push(v);
+        }
+    }
+    Ok(sc)
+}
+
+pub fn bench_locate(args: &LocateBenchArgs) -> Result<()> {
+    let sc = fleet_scenario(args.fleet_copies, args.duration_s)?;
+    let out = sc.run();
+    let net = &sc.config.network;
+    let mut input = Vec::with_capacity(out.hits.len() * 80);
+    for h in &out.hits {
+        serde_json::to_writer(&mut input, &HitRecord::new(h, net))?;
+        input.push(b'\n');
+    }
+    if let Some(path) = &args.write_hits {
+        std::fs::write(path, &input).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    let method = args.method.unwrap_or(sc.config.solver.method);
+    let mut pipeline = Pipeline::new(sc.config.clone(), method);
+    let mut output = Vec::with_capacity(input.len() * 5);
+    let started = std::time::Instant::now();
+    let summary = locate_stream(&mut pipeline, &mut input.as_slice(), &mut output, true)?;
+    let elapsed = started.elapsed().as_secs_f64();
+    println!(
+        "locate ({}): {} hits from {} vessels -> {} fixes, {} output bytes in {:.3} s: {:.0} hits/s, {:.0} fixes/s",
+        method.as_str(),
+        summary.hits,
+        sc.vessels.len(),
+        summary.fixes,
+        output.len(),
+        elapsed,
+        summary.hits as f64 / elapsed,
+        summary.fixes as f64 / elapsed
+    );
+    Ok(())
 }
 
 pub fn locate(args: &LocateArgs) -> Result<()> {

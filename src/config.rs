@@ -555,3 +555,85 @@ impl Config {
 fn ms_to_ns(ms: u64) -> i64 {
     i64::try_from(ms.saturating_mul(1_000_000)).unwrap_or(i64::MAX)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"
+[radar]
+timing_sigma_s = 1e-4
+
+[[sensors]]
+id = "A"
+lat = 49.0
+lon = 8.0
+
+[[sensors]]
+id = "B"
+lat = 49.01
+lon = 8.0
+
+[[sensors]]
+id = "C"
+lat = 49.0
+lon = 8.01
+"#;
+
+    #[test]
+    fn a_minimal_config_validates_with_documented_defaults() {
+        let c = Config::from_toml(MINIMAL).expect("valid");
+        assert_eq!(c.network.len(), 3);
+        assert_eq!(c.grouping.window_rotations, 2);
+        assert_eq!(c.radar.rotation, Rotation::Clockwise);
+        assert_eq!(c.solver.method, Method::Wls);
+        // The origin is the centroid: local positions average to under a metre.
+        let mean = c.network.positions_m.iter().sum::<Vector2<f64>>() / 3.0;
+        assert!(mean.norm() < 1.0, "{mean}");
+    }
+
+    #[test]
+    fn an_unknown_key_is_rejected() {
+        let text = MINIMAL.replace(
+            "timing_sigma_s = 1e-4",
+            "timing_sigma_s = 1e-4\ntiming_sigma = 2",
+        );
+        let err = Config::from_toml(&text).expect_err("unknown key");
+        assert!(err.to_string().contains("timing_sigma"), "{err}");
+    }
+
+    #[test]
+    fn too_few_duplicate_or_misplaced_sensors_are_rejected() {
+        let two = MINIMAL
+            .rsplit_once("[[sensors]]")
+            .map(|(a, _)| a)
+            .unwrap_or_default();
+        assert!(matches!(
+            Config::from_toml(two),
+            Err(ConfigError::TooFewSensors { needed: 3, got: 2 })
+        ));
+        let dup = MINIMAL.replace("id = \"C\"", "id = \"A\"");
+        assert!(matches!(
+            Config::from_toml(&dup),
+            Err(ConfigError::DuplicateSensor { .. })
+        ));
+        let far_north = MINIMAL.replace("lat = 49.01", "lat = 89.0");
+        assert!(matches!(
+            Config::from_toml(&far_north),
+            Err(ConfigError::SensorPosition { .. } | ConfigError::Frame(_))
+        ));
+        let bad_sigma = MINIMAL.replace("1e-4", "-1.0");
+        assert!(matches!(
+            Config::from_toml(&bad_sigma),
+            Err(ConfigError::OutOfRange { .. })
+        ));
+    }
+
+    #[test]
+    fn the_embedded_default_is_a_valid_config_and_scenario() {
+        let c = Config::embedded_default().expect("valid");
+        assert_eq!(c.network.len(), 6);
+        let sc = crate::sim::Scenario::from_toml(EMBEDDED_DEFAULT).expect("scenario");
+        assert_eq!(sc.vessels.len(), 3);
+    }
+}

@@ -440,6 +440,7 @@ pub fn trio_experiment(cfg: &Config, p: Vector2<f64>, sigma_s: f64) -> Option<Tr
             period_known: false,
             hint: None,
             antenna_rate: None,
+            want_antenna_sample: false,
         };
         let paper = paper::solve(&w, &cfg.solver).ok()?.drms_m();
         let crlb = drms(&wls::crlb_for_geometry(

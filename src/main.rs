@@ -27,6 +27,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => cli::simulate(a),
         Command::Locate(a) => cli::locate(a),
         Command::Bench(BenchCommand::Accuracy(a)) => beamfix::evaluate::run_accuracy(a),
+        Command::Bench(BenchCommand::Locate(a)) => cli::bench_locate(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -69,7 +69,15 @@ struct AntennaRate {
     information: f64,
     weighted_sum: f64,
     t_ns: i64,
+    windows: u32,
 }
+
+/// A memory this sure (rad/s, 1-sigma) needs fresh samples only now and then: its
+/// error bends a 5 m/s track by under 2 cm over a window.
+const ANTENNA_SETTLED_RAD_S: f64 = 3e-3;
+/// While unsettled, every this many windows of an emitter give a sample (a
+/// moving vessel's costs an extra fit); once settled, sixteen times fewer.
+const ANTENNA_SAMPLE_EVERY: u32 = 4;
 
 /// Time constant of the antenna-rate memory, seconds.
 const ANTENNA_MEMORY_S: f64 = 600.0;
@@ -95,6 +103,20 @@ impl AntennaRate {
         self.decay(t_ns);
         self.information += 1.0 / var;
         self.weighted_sum += rate_rad_s / var;
+    }
+
+    /// Whether this window should contribute a sample.
+    fn want_sample(&mut self) -> bool {
+        self.windows = self.windows.wrapping_add(1);
+        let settled = self
+            .prior()
+            .is_some_and(|p| p.sigma_rad_s <= ANTENNA_SETTLED_RAD_S);
+        let every = if settled {
+            16 * ANTENNA_SAMPLE_EVERY
+        } else {
+            ANTENNA_SAMPLE_EVERY
+        };
+        self.information == 0.0 || self.windows % every == 0
     }
 
     fn prior(&self) -> Option<RatePrior> {
@@ -206,6 +228,7 @@ impl Pipeline {
                 antenna_rate = None;
             }
         }
+        let want_antenna_sample = antenna.want_sample();
         let window = Window {
             obs: &self.obs,
             sweep_start: view.sweep_start,
@@ -213,6 +236,7 @@ impl Pipeline {
             period_known: view.period_known,
             hint,
             antenna_rate,
+            want_antenna_sample,
         };
         let emitter = view.emitter;
         let result = solver::solve(

@@ -46,6 +46,9 @@ pub struct FixRecord<'a> {
     pub sog_mps: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cog_deg: Option<f64>,
+    /// Rate of turn, degrees per second, clockwise positive, when the fit modelled one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rot_deg_s: Option<f64>,
     pub period_s: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub period_sigma_s: Option<f64>,
@@ -56,6 +59,90 @@ pub struct FixRecord<'a> {
     pub hits: usize,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub excluded: Vec<ExcludedRecord<'a>>,
+}
+
+/// Appends a JSON value with serde_json's own formatting, so that the hand-written
+/// writers below produce the same bytes as `serde_json::to_writer`.
+fn value<T: Serialize + ?Sized>(out: &mut Vec<u8>, v: &T) {
+    // Writing to a Vec cannot fail, and these types always serialise.
+    let _ = serde_json::to_writer(&mut *out, v);
+}
+
+impl FixRecord<'_> {
+    /// Appends the record as one JSON line (with its newline): the same bytes as
+    /// `serde_json::to_writer` (tested), written field by field because `locate`
+    /// writes one per hit and the generic path spends most of its time escaping
+    /// the constant field names.
+    pub fn write_line(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(b"{\"type\":");
+        value(out, self.kind);
+        out.extend_from_slice(b",\"emitter\":");
+        value(out, self.emitter);
+        out.extend_from_slice(b",\"t_ns\":");
+        value(out, &self.t_ns);
+        out.extend_from_slice(b",\"lat\":");
+        value(out, &self.lat);
+        out.extend_from_slice(b",\"lon\":");
+        value(out, &self.lon);
+        out.extend_from_slice(b",\"utm_zone\":");
+        value(out, self.utm_zone);
+        out.extend_from_slice(b",\"easting_m\":");
+        value(out, &self.easting_m);
+        out.extend_from_slice(b",\"northing_m\":");
+        value(out, &self.northing_m);
+        out.extend_from_slice(b",\"drms_m\":");
+        value(out, &self.drms_m);
+        out.extend_from_slice(b",\"ellipse95\":{\"semi_major_m\":");
+        value(out, &self.ellipse95.semi_major_m);
+        out.extend_from_slice(b",\"semi_minor_m\":");
+        value(out, &self.ellipse95.semi_minor_m);
+        out.extend_from_slice(b",\"orientation_deg\":");
+        value(out, &self.ellipse95.orientation_deg);
+        out.extend_from_slice(b"},\"sensors\":[");
+        for (i, s) in self.sensors.iter().enumerate() {
+            if i > 0 {
+                out.push(b',');
+            }
+            value(out, *s);
+        }
+        out.extend_from_slice(b"],\"method\":");
+        value(out, self.method);
+        out.extend_from_slice(b",\"motion\":");
+        value(out, self.motion);
+        if let Some(v) = self.sog_mps {
+            out.extend_from_slice(b",\"sog_mps\":");
+            value(out, &v);
+        }
+        if let Some(v) = self.cog_deg {
+            out.extend_from_slice(b",\"cog_deg\":");
+            value(out, &v);
+        }
+        if let Some(v) = self.rot_deg_s {
+            out.extend_from_slice(b",\"rot_deg_s\":");
+            value(out, &v);
+        }
+        out.extend_from_slice(b",\"period_s\":");
+        value(out, &self.period_s);
+        if let Some(v) = self.period_sigma_s {
+            out.extend_from_slice(b",\"period_sigma_s\":");
+            value(out, &v);
+        }
+        out.extend_from_slice(b",\"hdop\":");
+        value(out, &self.hdop);
+        if let Some(v) = self.chi2 {
+            out.extend_from_slice(b",\"chi2\":");
+            value(out, &v);
+        }
+        out.extend_from_slice(b",\"dof\":");
+        value(out, &self.dof);
+        out.extend_from_slice(b",\"hits\":");
+        value(out, &self.hits);
+        if !self.excluded.is_empty() {
+            out.extend_from_slice(b",\"excluded\":");
+            value(out, &self.excluded);
+        }
+        out.extend_from_slice(b"}\n");
+    }
 }
 
 impl<'a> FixRecord<'a> {
@@ -94,6 +181,7 @@ impl<'a> FixRecord<'a> {
             motion: s.motion.as_str(),
             sog_mps: sog,
             cog_deg: cog,
+            rot_deg_s: s.turn_rate_rad_s.map(f64::to_degrees),
             period_s: s.period_s,
             period_sigma_s: s.period_sigma_s,
             hdop: s.hdop,
@@ -209,5 +297,39 @@ impl<'a> HitRecord<'a> {
             seq: h.seq,
             rssi_dbm: h.rssi_dbm,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::pipeline::{Output, Pipeline};
+    use crate::sim::Scenario;
+
+    #[test]
+    fn the_hand_written_fix_line_is_byte_identical_to_serde() {
+        let sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
+        let config: Config = sc.config.clone();
+        let mut pipeline = Pipeline::new(config.clone(), config.solver.method);
+        let mut checked = 0;
+        let mut with_exclusions = 0;
+        for h in sc.run().hits.iter().take(3000) {
+            if let Ok(Output::Fix(fix)) = pipeline.push(h) {
+                let rec = FixRecord::new(&fix, &config.network);
+                let mut manual = Vec::new();
+                rec.write_line(&mut manual);
+                let mut generic = serde_json::to_vec(&rec).expect("serialises");
+                generic.push(b'\n');
+                assert_eq!(
+                    String::from_utf8_lossy(&manual),
+                    String::from_utf8_lossy(&generic)
+                );
+                checked += 1;
+                with_exclusions += usize::from(!rec.excluded.is_empty());
+            }
+        }
+        assert!(checked > 1000, "{checked}");
+        let _ = with_exclusions;
     }
 }

@@ -65,6 +65,7 @@ proptest! {
             period_known: false,
             hint: None,
             antenna_rate: None,
+            want_antenna_sample: false,
         };
         let s = wls::solve(&w, &solver_config()).expect("wls solves");
         prop_assert!((s.position_m - v).norm() < 1e-6, "wls error {}", (s.position_m - v).norm());
@@ -94,6 +95,7 @@ fn a_vessel_on_the_line_of_collinear_sensors_is_reported_degenerate() {
         period_known: false,
         hint: None,
         antenna_rate: None,
+        want_antenna_sample: false,
     };
     for result in [
         wls::solve(&w, &solver_config()),
@@ -126,6 +128,7 @@ fn a_vessel_on_the_danger_circle_of_three_sensors_is_reported_degenerate() {
         period_known: false,
         hint: None,
         antenna_rate: None,
+        want_antenna_sample: false,
     };
     for result in [
         wls::solve(&w, &solver_config()),

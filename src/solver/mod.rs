@@ -55,6 +55,9 @@ pub struct Window<'a> {
     /// What is known of the emitter's antenna rate (relative to the hull), which
     /// turns the beam rate into the vessel's rate of turn.
     pub antenna_rate: Option<RatePrior>,
+    /// Whether the caller wants this window's own evidence on the antenna rate
+    /// ([`Solution::antenna_rate_sample`]); it costs a fit for moving vessels.
+    pub want_antenna_sample: bool,
 }
 
 /// A Gaussian belief about an antenna's rotation rate relative to the hull, rad/s.

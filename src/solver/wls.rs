@@ -40,7 +40,9 @@ const IP: usize = 5;
 const IR: usize = 6;
 
 /// Iteration cap of one fit; a warm start converges in two or three.
-const MAX_ITERATIONS: u32 = 30;
+const MAX_ITERATIONS: u32 = 15;
+/// Restarts tried after a failed first fit.
+const MAX_RESTARTS: usize = 3;
 /// A step shorter than this (metres) ends the iteration.
 const POSITION_TOLERANCE_M: f64 = 1e-8;
 /// An accepted step that was to lower the cost (a chi-square) by less than this
@@ -60,8 +62,6 @@ const MIN_DOF_AFTER_EXCLUSION: u32 = 3;
 /// where one spurious hit costs a million) needs no other candidates and has no
 /// gross outliers to screen.
 const GOOD_START_CHI2_PER_HIT: f64 = 100.0;
-/// A rate prior this tight (rad/s) needs no fresh samples from moving windows.
-const TIGHT_RATE_PRIOR_RAD_S: f64 = 1e-3;
 /// Turn-rate significance test: chi-square(1) upper quantile at 1 %.
 const TURN_SIGNIFICANCE_CHI2: f64 = 6.634_896_601_021_214;
 /// Velocity-significance test: chi-square(2) upper quantile at 1 %.
@@ -471,24 +471,34 @@ fn initial(window: &Window<'_>, period_s: f64) -> Option<(f64, Vec6)> {
     best
 }
 
-/// Exhaustive restarts from every trio of the newest rotation, for windows whose
-/// first fit failed: the slow path, taken rarely.
+/// Restarts for windows whose first fit failed (the slow path, taken rarely): the
+/// closed-form fixes of every trio of the newest rotation, best start cost first,
+/// at most `MAX_RESTARTS` of them. A trio without a bad hit starts close to the
+/// answer and has the lowest cost.
 fn restart_candidates(window: &Window<'_>, period_s: f64) -> Vec<Vec6> {
     let sweep = window.sweep();
     let n = sweep.len();
-    let mut out = Vec::new();
+    let mut scored = Vec::new();
     for i in 0..n {
         for j in i + 1..n {
             for k in j + 1..n {
                 if let Some((v, _)) = paper::trio_fix(&sweep[i], &sweep[j], &sweep[k], period_s) {
                     let mut theta = start_theta(v, Vector2::zeros(), period_s);
-                    theta[ITN] = phase_for(window.obs, &theta);
-                    out.push(theta);
+                    let (tn, cost) = phase_and_cost(window.obs, &theta);
+                    theta[ITN] = tn;
+                    if cost.is_finite() {
+                        scored.push((cost, theta));
+                    }
                 }
             }
         }
     }
-    out
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    scored
+        .into_iter()
+        .take(MAX_RESTARTS)
+        .map(|(_, t)| t)
+        .collect()
 }
 
 /// Studentised squared residual of every used hit; the largest is the suspect.
@@ -660,16 +670,14 @@ fn choose_first_model(window: &Window<'_>, cfg: &SolverConfig) -> Model {
         .hint
         .is_some_and(|h| h.velocity_mps.norm() > HINT_MOVING_MPS);
     let ct = base.with_motion(FitMotion::ConstantTurn);
-    let prior_is_tight = window
-        .antenna_rate
-        .is_some_and(|p| p.sigma_rad_s <= TIGHT_RATE_PRIOR_RAD_S);
     if matches!(cfg.motion, MotionModel::Auto | MotionModel::ConstantTurn)
         && hint_moving
-        && prior_is_tight
+        && window.antenna_rate.is_some()
         && obs_exceed(window.obs, ct)
     {
-        // The antenna rate is known, so the turn costs no precision: fit it at
-        // once rather than through the constant-velocity model.
+        // With the antenna rate known the turn is pinned by the beam rate and
+        // costs little precision: fit it at once, not through the
+        // constant-velocity model.
         return ct;
     }
     match cfg.motion {
@@ -747,8 +755,9 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
         excluded.clear();
         result = fit_with_integrity(&window, theta0, model, cfg, &mut excluded, !clean_start);
     }
-    if result.is_err() {
-        // The start may have been in the wrong basin: try every trio once.
+    if result.is_err() && !clean_start {
+        // The start may have been in the wrong basin: try every trio once. (From
+        // a clean start the failure is the data's, and restarts cannot mend it.)
         for theta in restart_candidates(&window, period_s) {
             let mut ex = Vec::new();
             if let Ok(f) = fit_with_integrity(&window, theta, model, cfg, &mut ex, true) {
@@ -794,12 +803,9 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
             };
             if turn_wanted && obs.len() > turn.unknowns() {
                 // What this window alone says of the turn (and so of the antenna
-                // rate), unless the emitter's antenna rate is already well known.
-                let prior_is_tight = window
-                    .antenna_rate
-                    .is_some_and(|p| p.sigma_rad_s <= TIGHT_RATE_PRIOR_RAD_S);
+                // rate), when the pipeline asks or nothing else pins the turn.
                 let mut free_fit = None;
-                if !prior_is_tight {
+                if window.want_antenna_sample || turn.rate_prior.is_none() {
                     let free = Model {
                         rate_prior: None,
                         ..turn
@@ -808,7 +814,9 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
                     if let Ok(f) =
                         fit_with_integrity(&window, best.theta, free, cfg, &mut ex, false)
                     {
-                        sample = antenna_rate_sample(&f, obs.len() - ex.len());
+                        if window.want_antenna_sample {
+                            sample = antenna_rate_sample(&f, obs.len() - ex.len());
+                        }
                         free_fit = Some((f, ex, free));
                     }
                 }
@@ -843,9 +851,20 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
                 }
             }
         }
+        FitMotion::ConstantTurn if window.want_antenna_sample => {
+            let free = Model {
+                rate_prior: None,
+                ..model
+            };
+            let mut ex = excluded.clone();
+            if let Ok(f) = fit_with_integrity(&window, best.theta, free, cfg, &mut ex, false) {
+                sample = antenna_rate_sample(&f, obs.len() - ex.len());
+            }
+        }
         FitMotion::Static | FitMotion::ConstantTurn | FitMotion::Snapshot => {}
     }
     if model.motion == FitMotion::Static
+        && window.want_antenna_sample
         && cfg.motion == MotionModel::Auto
         && motion_observable(obs, model.with_motion(FitMotion::ConstantVelocity))
     {
