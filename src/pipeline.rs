@@ -221,14 +221,21 @@ impl Pipeline {
         });
         let antenna = self.antenna.entry(view.emitter.clone()).or_default();
         let mut antenna_rate = antenna.prior();
-        if let Some(prior) = antenna_rate {
+        if let Some(p) = self.config.radar.known_period_s {
+            // A configured period is the antenna's; only a turn changes the beam's.
+            antenna_rate = Some(RatePrior {
+                rate_rad_s: std::f64::consts::TAU / p,
+                sigma_rad_s: ANTENNA_RATE_FLOOR_RAD_S,
+            });
+        } else if let Some(prior) = antenna_rate {
             let beam_rate = std::f64::consts::TAU / view.period_s;
             if (beam_rate - prior.rate_rad_s).abs() > ANTENNA_RESET_SHARE * prior.rate_rad_s {
                 *antenna = AntennaRate::default();
                 antenna_rate = None;
             }
         }
-        let want_antenna_sample = antenna.want_sample();
+        let want_antenna_sample =
+            self.config.radar.known_period_s.is_none() && antenna.want_sample();
         let window = Window {
             obs: &self.obs,
             sweep_start: view.sweep_start,

@@ -84,7 +84,9 @@ impl Model {
             FitMotion::ConstantVelocity | FitMotion::ConstantTurn
         );
         let turn = self.motion == FitMotion::ConstantTurn;
-        [true, true, moving, moving, true, !self.period_known, turn]
+        // A turning vessel's beam period is not the antenna's: a known period
+        // enters a turn fit through the rate prior, and the beam period is free.
+        [true, true, moving, moving, true, !self.period_known || turn, turn]
     }
 
     /// Number of estimated parameters.
@@ -765,6 +767,18 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
                 result = Ok(f);
                 break;
             }
+        }
+    }
+    if result.is_err() && model.motion == FitMotion::ConstantVelocity && model.rate_prior.is_some()
+    {
+        // A vessel that changes heading fast enough defeats the straight-line
+        // model; with the antenna rate known, the turn model can still fit.
+        let ct = model.with_motion(FitMotion::ConstantTurn);
+        let mut ex = Vec::new();
+        if let Ok(f) = fit_with_integrity(&window, theta0, ct, cfg, &mut ex, !clean_start) {
+            result = Ok(f);
+            excluded = ex;
+            model = ct;
         }
     }
     if cfg.motion == MotionModel::Auto && model.motion == FitMotion::Static {
