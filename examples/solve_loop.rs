@@ -65,7 +65,9 @@ fn steady_window(track: Track) -> (Config, Vec<Observation>, Fix) {
 }
 
 fn main() {
-    let case = std::env::args().nth(1).unwrap_or_else(|| "static-warm".into());
+    let case = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "static-warm".into());
     let method = std::env::args().nth(2).unwrap_or_else(|| "wls".into());
     let moving = case.starts_with("moving");
     let track = if moving {

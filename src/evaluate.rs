@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{Config, Method, RawConfig, RawSensor};
-use crate::model::{EmitterId, NS_PER_S};
+use crate::model::EmitterId;
 use crate::pipeline::{Output, Pipeline};
 use crate::sim::track::Track;
 use crate::sim::{Scenario, Simulation, Vessel};
@@ -156,7 +156,7 @@ impl Layout {
             let len = v.track.length_m();
             for k in 0..per_vessel {
                 let s = len * (k as f64 + 0.5) / per_vessel as f64;
-                positions_m.push(v.track.state(s / track_speed(v)).position_m);
+                positions_m.push(v.track.state(s / v.track.speed_mps()).position_m);
             }
             tracks.push((v.waypoints_m.clone(), v.looped));
         }
@@ -228,14 +228,6 @@ impl Layout {
             tracks,
         })
     }
-}
-
-fn track_speed(v: &Vessel) -> f64 {
-    // The scenario tracks were built at their own speed; sampling by arc length
-    // needs it. A state at t = s / speed is at arc length s.
-    let a = v.track.state(0.0).position_m;
-    let b = v.track.state(1.0).position_m;
-    (b - a).norm().max(1e-9)
 }
 
 fn case_config(layout: &Layout, case: &Case) -> Config {
@@ -595,6 +587,5 @@ pub fn run_accuracy(args: &AccuracyArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.output {
         std::fs::write(path, &md)?;
     }
-    let _ = NS_PER_S;
     Ok(())
 }

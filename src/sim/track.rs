@@ -246,6 +246,12 @@ impl Track {
         })
     }
 
+    /// Speed along the track, m/s (zero for a fixed point).
+    #[must_use]
+    pub fn speed_mps(&self) -> f64 {
+        self.speed_mps
+    }
+
     /// Length of one pass, metres.
     #[must_use]
     pub fn length_m(&self) -> f64 {

@@ -86,7 +86,15 @@ impl Model {
         let turn = self.motion == FitMotion::ConstantTurn;
         // A turning vessel's beam period is not the antenna's: a known period
         // enters a turn fit through the rate prior, and the beam period is free.
-        [true, true, moving, moving, true, !self.period_known || turn, turn]
+        [
+            true,
+            true,
+            moving,
+            moving,
+            true,
+            !self.period_known || turn,
+            turn,
+        ]
     }
 
     /// Number of estimated parameters.
