@@ -45,10 +45,11 @@ const MAX_ITERATIONS: u32 = 15;
 const MAX_RESTARTS: usize = 3;
 /// A step shorter than this (metres) ends the iteration.
 const POSITION_TOLERANCE_M: f64 = 1e-8;
-/// An accepted step that was to lower the cost (a chi-square) by less than this
-/// ends the iteration: the next one would move the estimate by a millionth of
-/// its standard deviation.
-const COST_TOLERANCE: f64 = 1e-6;
+/// A proposed step that would lower the cost (a chi-square) by less than this is
+/// taken without another pass and ends the iteration: it moves the estimate by a
+/// hundredth of its standard deviation, and what remains after it is of the
+/// order of its square.
+const COST_TOLERANCE: f64 = 1e-4;
 /// A previous fix moving faster than this (m/s) starts the next window's fit with
 /// a velocity.
 const HINT_MOVING_MPS: f64 = 0.2;
@@ -364,8 +365,8 @@ fn fit(
         // Gauss–Newton's predicted decrease of the cost (chi-square units).
         let predicted_decrease = delta.dot(&rhs);
         if lambda == 0.0 && predicted_decrease.abs() < COST_TOLERANCE {
-            // The step changes the fit by a millionth of a sigma: take it
-            // without another pass (the normal matrix is the same to that order).
+            // The step moves the fit by a hundredth of a sigma: take it without
+            // another pass (the normal matrix is the same to that order).
             theta = candidate;
             cost = (cost - predicted_decrease).max(0.0);
             converged = true;
