@@ -328,3 +328,85 @@ fn mean_ns(hits: &[StoredHit]) -> i64 {
     let sum: i64 = hits.iter().map(|h| h.t_ns - first.t_ns).sum();
     first.t_ns + sum.div_euclid(n)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Rotation;
+    use crate::sim::Scenario;
+
+    /// Runs the embedded Rhine scenario for `duration_s` after `edit`, returning
+    /// the fixes with their errors against the truth (metres).
+    fn run(duration_s: f64, edit: impl FnOnce(&mut Scenario)) -> (Vec<Fix>, Vec<f64>) {
+        let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
+        sc.simulation.duration_s = duration_s;
+        sc.simulation.spurious_rate_hz = 0.0;
+        edit(&mut sc);
+        let mut p = Pipeline::new(sc.config.clone(), Method::Wls);
+        let mut fixes = Vec::new();
+        let mut errors = Vec::new();
+        for h in sc.run().hits {
+            if let Ok(Output::Fix(f)) = p.push(&h) {
+                let v = sc
+                    .vessels
+                    .iter()
+                    .find(|v| v.emitter == f.emitter)
+                    .expect("vessel");
+                let truth = v.state_at(sc.simulation.start_ns, f.t_ns);
+                errors.push((f.solution.position_m - truth.position_m).norm());
+                fixes.push(f);
+            }
+        }
+        (fixes, errors)
+    }
+
+    fn rms(e: &[f64]) -> f64 {
+        (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn a_counterclockwise_radar_is_located_as_well_as_a_clockwise_one() {
+        let (_, cw) = run(120.0, |_| {});
+        let (fixes, ccw) = run(120.0, |sc| {
+            sc.config.radar.rotation = Rotation::Counterclockwise
+        });
+        assert!(fixes.len() > 300);
+        assert!(
+            rms(&ccw) < 1.5 * rms(&cw),
+            "cw {} ccw {}",
+            rms(&cw),
+            rms(&ccw)
+        );
+        assert!(rms(&ccw) < 0.5, "{}", rms(&ccw));
+    }
+
+    #[test]
+    fn a_sensor_with_a_one_millisecond_clock_offset_is_excluded_and_accuracy_holds() {
+        let (_, clean) = run(120.0, |_| {});
+        let (fixes, biased) = run(120.0, |sc| {
+            let r3 = sc.config.network.index_of("R3").expect("R3").get();
+            sc.simulation.clock_offsets_s[r3] = 1e-3;
+        });
+        let r3 = SensorIndex(2);
+        let excluding = fixes
+            .iter()
+            .filter(|f| f.excluded.iter().any(|h| h.sensor == r3))
+            .count();
+        // Windows where R3 was seen mostly exclude it (the rest are fixes where it
+        // was not in the window, or nofixes).
+        let with_r3_seen = fixes
+            .iter()
+            .filter(|f| f.sensors.contains(&r3) || f.excluded.iter().any(|h| h.sensor == r3))
+            .count();
+        assert!(
+            excluding as f64 > 0.8 * with_r3_seen as f64,
+            "{excluding} of {with_r3_seen}"
+        );
+        assert!(
+            rms(&biased) < 1.3 * rms(&clean),
+            "clean {} biased {}",
+            rms(&clean),
+            rms(&biased)
+        );
+    }
+}
