@@ -733,6 +733,44 @@ fn significant(fit: &Fit, first: usize, count: usize, threshold: f64) -> bool {
         .is_none_or(|inv| (v.transpose() * inv * v)[(0, 0)] > threshold)
 }
 
+/// A fit together with the model it used and the hits it left out.
+#[derive(Debug, Clone)]
+struct Attempt {
+    fit: Fit,
+    model: Model,
+    excluded: Vec<usize>,
+}
+
+impl Attempt {
+    /// Fits `model` from `theta`, keeping `excluded` as the starting exclusions.
+    fn run(
+        window: &Window<'_>,
+        theta: Vec6,
+        model: Model,
+        cfg: &SolverConfig,
+        mut excluded: Vec<usize>,
+        screen: bool,
+    ) -> Result<Self, SolveError> {
+        let fit = fit_with_integrity(window, theta, model, cfg, &mut excluded, screen)?;
+        Ok(Self {
+            fit,
+            model,
+            excluded,
+        })
+    }
+
+    /// The same window refitted with another model from this fit's solution.
+    fn refit(
+        &self,
+        window: &Window<'_>,
+        theta: Vec6,
+        model: Model,
+        cfg: &SolverConfig,
+    ) -> Option<Self> {
+        Self::run(window, theta, model, cfg, self.excluded.clone(), false).ok()
+    }
+}
+
 /// Solves a window by weighted least squares.
 pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveError> {
     let obs = window.obs;
@@ -751,29 +789,45 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
     } else {
         period_from_window(obs, window.period_s)
     };
-    let mut model = choose_first_model(&window, cfg);
+    let model = choose_first_model(&window, cfg);
     if obs.len() < model.unknowns() {
         return Err(SolveError::TooFewSensors { needed: 3, got });
     }
     let (start_cost, theta0) =
         initial(&window, period_s).ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
     let clean_start = start_cost <= GOOD_START_CHI2_PER_HIT * obs.len() as f64;
-    let mut excluded = Vec::new();
-    let mut result = fit_with_integrity(&window, theta0, model, cfg, &mut excluded, !clean_start);
+    let first = first_fit(&window, cfg, model, theta0, clean_start, period_s)
+        .map_err(|e| explain_failure(&window, &theta0, period_s, cfg, e))?;
+    let (best, sample) = refine_motion(&window, cfg, first);
+    finish(&window, best.fit, best.model, best.excluded, sample, cfg)
+}
+
+/// The first fit that stands, trying in turn: the chosen model from the start;
+/// for a failed quick turn fit, the straight-line model; from a start that was
+/// not clean, the best trio restarts; for a failed straight-line fit with the
+/// antenna rate known, the turn model; and in `auto` mode, motion when a static
+/// fit fails or its score test finds a velocity.
+fn first_fit(
+    window: &Window<'_>,
+    cfg: &SolverConfig,
+    mut model: Model,
+    theta0: Vec6,
+    clean_start: bool,
+    period_s: f64,
+) -> Result<Attempt, SolveError> {
+    let obs = window.obs;
+    let screen = !clean_start;
+    let mut result = Attempt::run(window, theta0, model, cfg, Vec::new(), screen);
     if result.is_err() && model.motion == FitMotion::ConstantTurn {
-        // The quick path for a turning vessel failed: take the general one.
         model = model.with_motion(FitMotion::ConstantVelocity);
-        excluded.clear();
-        result = fit_with_integrity(&window, theta0, model, cfg, &mut excluded, !clean_start);
+        result = Attempt::run(window, theta0, model, cfg, Vec::new(), screen);
     }
     if result.is_err() && !clean_start {
-        // The start may have been in the wrong basin: try every trio once. (From
-        // a clean start the failure is the data's, and restarts cannot mend it.)
-        for theta in restart_candidates(&window, period_s) {
-            let mut ex = Vec::new();
-            if let Ok(f) = fit_with_integrity(&window, theta, model, cfg, &mut ex, true) {
-                excluded = ex;
-                result = Ok(f);
+        // The start may have been in the wrong basin. (From a clean start the
+        // failure is the data's, and restarts cannot mend it.)
+        for theta in restart_candidates(window, period_s) {
+            if let Ok(a) = Attempt::run(window, theta, model, cfg, Vec::new(), true) {
+                result = Ok(a);
                 break;
             }
         }
@@ -783,120 +837,109 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
         // A vessel that changes heading fast enough defeats the straight-line
         // model; with the antenna rate known, the turn model can still fit.
         let ct = model.with_motion(FitMotion::ConstantTurn);
-        let mut ex = Vec::new();
-        if let Ok(f) = fit_with_integrity(&window, theta0, ct, cfg, &mut ex, !clean_start) {
-            result = Ok(f);
-            excluded = ex;
-            model = ct;
+        if let Ok(a) = Attempt::run(window, theta0, ct, cfg, Vec::new(), screen) {
+            result = Ok(a);
         }
     }
     if cfg.motion == MotionModel::Auto && model.motion == FitMotion::Static {
-        // Does the vessel move? A static fit that fails, or whose score test for a
-        // velocity is significant, says so.
         let cv = model.with_motion(FitMotion::ConstantVelocity);
         let moving = motion_observable(obs, cv)
-            && result.as_ref().map_or(true, |f| {
-                velocity_score(obs, &excluded, f, cv) > VELOCITY_SIGNIFICANCE_CHI2
+            && result.as_ref().map_or(true, |a| {
+                velocity_score(obs, &a.excluded, &a.fit, cv) > VELOCITY_SIGNIFICANCE_CHI2
             });
         if moving {
             let (start, screen) = result
                 .as_ref()
-                .map_or((theta0, !clean_start), |f| (f.theta, false));
-            let mut ex = Vec::new();
-            if let Ok(f) = fit_with_integrity(&window, start, cv, cfg, &mut ex, screen) {
-                result = Ok(f);
-                excluded = ex;
-                model = cv;
+                .map_or((theta0, screen), |a| (a.fit.theta, false));
+            if let Ok(a) = Attempt::run(window, start, cv, cfg, Vec::new(), screen) {
+                result = Ok(a);
             }
         }
     }
-    let mut best = match result {
-        Ok(f) => f,
-        Err(e) => return Err(explain_failure(&window, &theta0, period_s, cfg, e)),
-    };
+    result
+}
+
+/// After the first fit: a moving vessel gets a rate of turn (pinned by the
+/// antenna-rate prior when there is one, kept only if significant when not); a
+/// velocity the data do not need is dropped. Also collects this window's own
+/// evidence on the antenna rate when the pipeline asks for it.
+fn refine_motion(
+    window: &Window<'_>,
+    cfg: &SolverConfig,
+    first: Attempt,
+) -> (Attempt, Option<(f64, f64)>) {
+    let obs = window.obs;
+    let mut best = first;
     let mut sample = None;
-    match model.motion {
+    let free_of_prior = |m: Model| Model {
+        rate_prior: None,
+        ..m
+    };
+    match best.model.motion {
         FitMotion::ConstantVelocity => {
-            let moving = significant(&best, IVX, 2, VELOCITY_SIGNIFICANCE_CHI2);
-            let turn = model.with_motion(FitMotion::ConstantTurn);
+            let moving = significant(&best.fit, IVX, 2, VELOCITY_SIGNIFICANCE_CHI2);
+            let turn = best.model.with_motion(FitMotion::ConstantTurn);
             let turn_wanted = match cfg.motion {
                 MotionModel::ConstantTurn => true,
                 MotionModel::Auto => moving,
                 _ => false,
             };
             if turn_wanted && obs.len() > turn.unknowns() {
-                // What this window alone says of the turn (and so of the antenna
-                // rate), when the pipeline asks or nothing else pins the turn.
-                let mut free_fit = None;
-                if window.want_antenna_sample || turn.rate_prior.is_none() {
-                    let free = Model {
-                        rate_prior: None,
-                        ..turn
-                    };
-                    let mut ex = excluded.clone();
-                    if let Ok(f) =
-                        fit_with_integrity(&window, best.theta, free, cfg, &mut ex, false)
-                    {
-                        if window.want_antenna_sample {
-                            sample = antenna_rate_sample(&f, obs.len() - ex.len());
-                        }
-                        free_fit = Some((f, ex, free));
-                    }
+                // What this window alone says of the turn, when the pipeline asks
+                // or nothing else pins the turn.
+                let free = (window.want_antenna_sample || turn.rate_prior.is_none())
+                    .then(|| best.refit(window, best.fit.theta, free_of_prior(turn), cfg))
+                    .flatten();
+                if window.want_antenna_sample {
+                    sample = free
+                        .as_ref()
+                        .and_then(|a| antenna_rate_sample(&a.fit, obs.len() - a.excluded.len()));
                 }
                 if turn.rate_prior.is_some() {
-                    let start = free_fit.as_ref().map_or(best.theta, |(f, _, _)| f.theta);
-                    let mut ex = excluded.clone();
-                    if let Ok(f) = fit_with_integrity(&window, start, turn, cfg, &mut ex, false) {
-                        best = f;
-                        excluded = ex;
-                        model = turn;
+                    let start = free.as_ref().map_or(best.fit.theta, |a| a.fit.theta);
+                    if let Some(a) = best.refit(window, start, turn, cfg) {
+                        best = a;
                     }
-                } else if let Some((f, ex, free)) = free_fit {
+                } else if let Some(a) = free {
                     if cfg.motion == MotionModel::ConstantTurn
-                        || significant(&f, IR, 1, TURN_SIGNIFICANCE_CHI2)
+                        || significant(&a.fit, IR, 1, TURN_SIGNIFICANCE_CHI2)
                     {
-                        best = f;
-                        excluded = ex;
-                        model = free;
+                        best = a;
                     }
                 }
             } else if cfg.motion == MotionModel::Auto && !moving {
                 // A velocity the data do not need only adds variance: hold still.
-                let simpler = model.with_motion(FitMotion::Static);
-                let mut theta = best.theta;
+                let mut theta = best.fit.theta;
                 theta[IVX] = 0.0;
                 theta[IVY] = 0.0;
-                let mut ex = excluded.clone();
-                if let Ok(f) = fit_with_integrity(&window, theta, simpler, cfg, &mut ex, false) {
-                    best = f;
-                    excluded = ex;
-                    model = simpler;
+                if let Some(a) = best.refit(
+                    window,
+                    theta,
+                    best.model.with_motion(FitMotion::Static),
+                    cfg,
+                ) {
+                    best = a;
                 }
             }
         }
         FitMotion::ConstantTurn if window.want_antenna_sample => {
-            let free = Model {
-                rate_prior: None,
-                ..model
-            };
-            let mut ex = excluded.clone();
-            if let Ok(f) = fit_with_integrity(&window, best.theta, free, cfg, &mut ex, false) {
-                sample = antenna_rate_sample(&f, obs.len() - ex.len());
-            }
+            sample = best
+                .refit(window, best.fit.theta, free_of_prior(best.model), cfg)
+                .and_then(|a| antenna_rate_sample(&a.fit, obs.len() - a.excluded.len()));
         }
         FitMotion::Static | FitMotion::ConstantTurn | FitMotion::Snapshot => {}
     }
-    if model.motion == FitMotion::Static
+    if best.model.motion == FitMotion::Static
         && window.want_antenna_sample
         && cfg.motion == MotionModel::Auto
-        && motion_observable(obs, model.with_motion(FitMotion::ConstantVelocity))
+        && motion_observable(obs, best.model.with_motion(FitMotion::ConstantVelocity))
     {
         // A vessel shown to hold still does not turn: its beam rate is the
         // antenna's. (A static fit of a window too short to show motion says
         // nothing of the sort.)
-        sample = antenna_rate_sample(&best, obs.len() - excluded.len());
+        sample = antenna_rate_sample(&best.fit, obs.len() - best.excluded.len());
     }
-    finish(&window, best, model, excluded, sample, cfg)
+    (best, sample)
 }
 
 /// Why no start converged: near a singular geometry (collinear sensors, a danger
