@@ -167,6 +167,9 @@ pub enum Method {
     Wls,
     /// The seed paper's circle intersection and covariance fusion, corrected.
     Paper,
+    /// The paper's method as printed (mirror circle centre, swapped ellipse axes,
+    /// the halved radius derivative), for comparison with its published figures.
+    PaperPrinted,
 }
 
 impl Method {
@@ -175,6 +178,7 @@ impl Method {
         match self {
             Self::Wls => "wls",
             Self::Paper => "paper",
+            Self::PaperPrinted => "paper_printed",
         }
     }
 }
@@ -185,7 +189,10 @@ impl std::str::FromStr for Method {
         match s {
             "wls" => Ok(Self::Wls),
             "paper" => Ok(Self::Paper),
-            other => Err(format!("unknown method {other:?} (expected wls or paper)")),
+            "paper_printed" | "paper-printed" => Ok(Self::PaperPrinted),
+            other => Err(format!(
+                "unknown method {other:?} (expected wls, paper or paper_printed)"
+            )),
         }
     }
 }

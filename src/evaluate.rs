@@ -501,7 +501,7 @@ pub fn accuracy_report(args: &AccuracyArgs) -> anyhow::Result<String> {
         for &sigma_s in sigmas {
             for motion in [Motion::Static, Motion::Moving, Motion::Turning] {
                 for period_known in [false, true] {
-                    for method in [Method::Wls, Method::Paper] {
+                    for method in [Method::Wls, Method::Paper, Method::PaperPrinted] {
                         let case = Case {
                             sigma_s,
                             motion,

@@ -202,7 +202,7 @@ impl Pipeline {
         let hits = view.hits;
         let reference = match self.method {
             Method::Wls => hits,
-            Method::Paper => &hits[view.sweep_start..],
+            Method::Paper | Method::PaperPrinted => &hits[view.sweep_start..],
         };
         let t_ref_ns = mean_ns(reference);
         self.obs.clear();

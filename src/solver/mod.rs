@@ -199,6 +199,7 @@ pub fn solve(
     let run = |w: &Window<'_>| match method {
         Method::Wls => wls::solve(w, cfg),
         Method::Paper => paper::solve(w, cfg),
+        Method::PaperPrinted => paper::solve_as_printed(w, cfg),
     };
     match rotation {
         Rotation::Clockwise => run(window),

@@ -109,6 +109,57 @@ pub fn pair_covariance(
     delta_n * delta_n * n * n.transpose() + circle.radius_m * circle.radius_m * t * t.transpose()
 }
 
+/// The paper's formulas exactly as printed: the centre by the printed rotation
+/// matrix (right only for a counter-clockwise sweep in (E, N), so it picks the
+/// mirror circle here).
+#[must_use]
+pub fn circle_as_printed(a: Vector2<f64>, b: Vector2<f64>, alpha: f64) -> Option<Circle> {
+    if !is_proper_angle(alpha, MIN_ANGLE_RAD) {
+        return None;
+    }
+    let chord = b - a;
+    let d = chord.norm();
+    if d <= 0.0 {
+        return None;
+    }
+    let (s, c) = alpha.sin_cos();
+    let r = d / (2.0 * s.abs());
+    let rotated = Vector2::new(s * chord.x - c * chord.y, c * chord.x + s * chord.y);
+    Some(Circle {
+        centre_m: a + (r / d) * rotated,
+        radius_m: r,
+    })
+}
+
+/// The printed pair covariance: semi-minor `Delta r` across the radial line and
+/// semi-major `r` along it (the axes the method notes show to be swapped), with
+/// the printed `2 pi` prefactor of `dr/dtau` (half the true one).
+#[must_use]
+pub fn pair_covariance_as_printed(
+    a: Vector2<f64>,
+    b: Vector2<f64>,
+    circle: &Circle,
+    v: Vector2<f64>,
+    sigma_tau_s: f64,
+    period_s: f64,
+) -> Matrix2<f64> {
+    let d = (b - a).norm();
+    let alpha = 2.0 * (0.5 * d / circle.radius_m).clamp(-1.0, 1.0).asin();
+    let x = 2.0 * alpha; // the printed 4 pi tau / P
+    let dr = (d / period_s) * TAU * x.sin().abs() / (2.0 - 2.0 * x.cos()).powf(1.5) * sigma_tau_s;
+    let radial = v - circle.centre_m;
+    let n = radial / radial.norm();
+    let t = Vector2::new(-n.y, n.x);
+    circle.radius_m * circle.radius_m * n * n.transpose() + dr * dr * t * t.transpose()
+}
+
+/// Which formulas a trio is solved with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Variant {
+    Corrected,
+    Printed,
+}
+
 /// One trio's fix and fused covariance, or `None` for a degenerate trio.
 #[must_use]
 pub fn trio_fix(
@@ -117,13 +168,27 @@ pub fn trio_fix(
     k: &Observation,
     period_s: f64,
 ) -> Option<(Vector2<f64>, Matrix2<f64>)> {
-    let c_ij = circle(i.pos_m, j.pos_m, swept_angle(j.t_s - i.t_s, period_s))?;
-    let c_jk = circle(j.pos_m, k.pos_m, swept_angle(k.t_s - j.t_s, period_s))?;
+    trio_fix_with(i, j, k, period_s, Variant::Corrected)
+}
+
+fn trio_fix_with(
+    i: &Observation,
+    j: &Observation,
+    k: &Observation,
+    period_s: f64,
+    variant: Variant,
+) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+    let (circle_fn, cov_fn): (fn(_, _, _) -> _, fn(_, _, _, _, _, _) -> _) = match variant {
+        Variant::Corrected => (circle, pair_covariance),
+        Variant::Printed => (circle_as_printed, pair_covariance_as_printed),
+    };
+    let c_ij = circle_fn(i.pos_m, j.pos_m, swept_angle(j.t_s - i.t_s, period_s))?;
+    let c_jk = circle_fn(j.pos_m, k.pos_m, swept_angle(k.t_s - j.t_s, period_s))?;
     let v = second_intersection(&c_ij, &c_jk, j.pos_m)?;
     let s_ij = i.sigma_s.hypot(j.sigma_s);
     let s_jk = j.sigma_s.hypot(k.sigma_s);
-    let u_ij = pair_covariance(i.pos_m, j.pos_m, &c_ij, v, s_ij, period_s);
-    let u_jk = pair_covariance(j.pos_m, k.pos_m, &c_jk, v, s_jk, period_s);
+    let u_ij = cov_fn(i.pos_m, j.pos_m, &c_ij, v, s_ij, period_s);
+    let u_jk = cov_fn(j.pos_m, k.pos_m, &c_jk, v, s_jk, period_s);
     // Product of Gaussians: (U_ij^-1 + U_jk^-1)^-1, as the corrected fusion rule.
     let info = u_ij.try_inverse()? + u_jk.try_inverse()?;
     Some((v, info))
@@ -152,6 +217,19 @@ fn leave_one_out_distance2(fixes: &[(Vector2<f64>, Matrix2<f64>)], a: usize) -> 
 
 /// The paper's method over the newest rotation of the window.
 pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveError> {
+    solve_with(window, cfg, Variant::Corrected)
+}
+
+/// The paper's method with its formulas as printed (for comparison only).
+pub fn solve_as_printed(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveError> {
+    solve_with(window, cfg, Variant::Printed)
+}
+
+fn solve_with(
+    window: &Window<'_>,
+    cfg: &SolverConfig,
+    variant: Variant,
+) -> Result<Solution, SolveError> {
     let sweep = window.sweep();
     let got = distinct_sensors(sweep);
     if got < 3 || sweep.len() < 3 {
@@ -167,7 +245,7 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
     let mut fixes: Vec<(Vector2<f64>, Matrix2<f64>)> = Vec::with_capacity(trios);
     for a in 0..trios {
         let (i, j, k) = (&sweep[a], &sweep[(a + 1) % n], &sweep[(a + 2) % n]);
-        if let Some((v, info)) = trio_fix(i, j, k, period_s) {
+        if let Some((v, info)) = trio_fix_with(i, j, k, period_s, variant) {
             if info.iter().all(|x| x.is_finite()) {
                 fixes.push((v, info));
             }
@@ -201,7 +279,10 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
     let hdop = d / bearing_error_scale_m(sweep, position, period_s);
     check_limits(d, hdop, cfg)?;
     Ok(Solution {
-        method: Method::Paper,
+        method: match variant {
+            Variant::Corrected => Method::Paper,
+            Variant::Printed => Method::PaperPrinted,
+        },
         motion: FitMotion::Snapshot,
         position_m: position,
         covariance_m2: cov,
@@ -217,4 +298,36 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
         excluded: Vec::new(),
         iterations: 0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_abs_diff_eq;
+
+    #[test]
+    fn the_printed_centre_is_the_mirror_of_the_corrected_one_across_the_chord() {
+        let (a, b) = (Vector2::new(0.0, 0.0), Vector2::new(300.0, 400.0));
+        for alpha in [0.3, 1.0, 1.4, 2.0, 2.9] {
+            let c = circle(a, b, alpha).expect("circle");
+            let p = circle_as_printed(a, b, alpha).expect("circle");
+            assert_abs_diff_eq!(c.radius_m, p.radius_m, epsilon = 1e-9);
+            // Reflect the corrected centre across the line a-b.
+            let u = (b - a).normalize();
+            let w = c.centre_m - a;
+            let mirrored = a + 2.0 * w.dot(&u) * u - w;
+            assert_abs_diff_eq!((mirrored - p.centre_m).norm(), 0.0, epsilon = 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_vessel_right_of_the_chord_sees_it_under_an_angle_below_pi() {
+        // Sensors south and north of the origin; vessel to the east.
+        let (a, b) = (Vector2::new(0.0, -100.0), Vector2::new(0.0, 100.0));
+        let v = Vector2::new(100.0, 0.0);
+        let alpha = super::super::geometry::subtended_angle(v, a, b);
+        assert!(alpha < std::f64::consts::PI);
+        let c = circle(a, b, alpha).expect("circle");
+        assert_abs_diff_eq!((v - c.centre_m).norm(), c.radius_m, epsilon = 1e-9);
+    }
 }
