@@ -198,59 +198,168 @@ fn evaluate_with(
     model: Model,
     active: [bool; NP],
 ) -> (f64, Mat6, Vec6) {
-    // Plain arrays with constant bounds: the compiler unrolls the accumulation
-    // and drops the bounds checks; inactive parameters have a zero gradient.
-    let mask: [f64; NP] = std::array::from_fn(|a| if active[a] { 1.0 } else { 0.0 });
-    let mut cost = 0.0;
-    let mut acc = [[0.0f64; NP]; NP];
-    let mut rhs_acc = [0.0f64; NP];
+    let mut acc = Accumulator::new(active);
     for (i, o) in obs.iter().enumerate() {
         if !excluded.is_empty() && excluded.contains(&i) {
             continue;
         }
-        let (r, g_full) = residual_and_gradient(o, theta);
-        let w = 1.0 / (o.sigma_s * o.sigma_s);
-        let g: [f64; NP] = std::array::from_fn(|a| g_full[a] * mask[a]);
-        cost += w * r * r;
+        let (r, g) = residual_and_gradient(o, theta);
+        acc.add(r, &g, 1.0 / (o.sigma_s * o.sigma_s));
+    }
+    acc.finish(theta, model)
+}
+
+/// Normal equations being summed hit by hit.
+struct Accumulator {
+    active: [bool; NP],
+    mask: [f64; NP],
+    cost: f64,
+    upper: [[f64; NP]; NP],
+    rhs: [f64; NP],
+}
+
+impl Accumulator {
+    fn new(active: [bool; NP]) -> Self {
+        Self {
+            active,
+            mask: std::array::from_fn(|a| if active[a] { 1.0 } else { 0.0 }),
+            cost: 0.0,
+            upper: [[0.0; NP]; NP],
+            rhs: [0.0; NP],
+        }
+    }
+
+    /// Adds one hit's residual `r`, gradient `g` and weight `w`. Plain arrays
+    /// with constant bounds: the compiler unrolls this and drops the bounds
+    /// checks; inactive parameters get a zero gradient.
+    #[inline]
+    fn add(&mut self, r: f64, g: &[f64; NP], w: f64) {
+        let g: [f64; NP] = std::array::from_fn(|a| g[a] * self.mask[a]);
+        self.cost += w * r * r;
         for a in 0..NP {
             let wa = w * g[a];
-            rhs_acc[a] += wa * r;
+            self.rhs[a] += wa * r;
             for b in a..NP {
-                acc[a][b] += wa * g[b];
+                self.upper[a][b] += wa * g[b];
             }
         }
     }
-    let mut n = Mat6::zeros();
-    let mut rhs = Vec6::zeros();
-    for a in 0..NP {
-        rhs[a] = rhs_acc[a];
-        for b in a..NP {
-            n[(a, b)] = acc[a][b];
-        }
-    }
-    if let (true, Some(prior)) = (active[IR], model.rate_prior) {
-        // Beam rate = antenna rate + rate of turn.
-        let p = theta[IP];
-        let h = theta[IR] - (TAU / p - prior.rate_rad_s);
-        let w = 1.0 / (prior.sigma_rad_s * prior.sigma_rad_s);
-        let gp = if active[IP] { TAU / (p * p) } else { 0.0 };
-        cost += w * h * h;
-        rhs[IR] -= w * h;
-        rhs[IP] -= w * gp * h;
-        n[(IR, IR)] += w;
-        n[(IP, IR)] += w * gp;
-        n[(IP, IP)] += w * gp * gp;
-    }
-    for a in 0..NP {
-        if active[a] {
-            for b in 0..a {
-                n[(a, b)] = n[(b, a)];
+
+    /// Adds the rate prior's pseudo-observation and returns (cost, normal
+    /// matrix, right-hand side), inactive parameters as identity rows.
+    fn finish(self, theta: &Vec6, model: Model) -> (f64, Mat6, Vec6) {
+        let active = self.active;
+        let mut cost = self.cost;
+        let mut n = Mat6::zeros();
+        let mut rhs = Vec6::zeros();
+        for a in 0..NP {
+            rhs[a] = self.rhs[a];
+            for b in a..NP {
+                n[(a, b)] = self.upper[a][b];
             }
-        } else {
-            n[(a, a)] = 1.0;
         }
+        if let (true, Some(prior)) = (active[IR], model.rate_prior) {
+            // Beam rate = antenna rate + rate of turn.
+            let p = theta[IP];
+            let h = theta[IR] - (TAU / p - prior.rate_rad_s);
+            let w = 1.0 / (prior.sigma_rad_s * prior.sigma_rad_s);
+            let gp = if active[IP] { TAU / (p * p) } else { 0.0 };
+            cost += w * h * h;
+            rhs[IR] -= w * h;
+            rhs[IP] -= w * gp * h;
+            n[(IR, IR)] += w;
+            n[(IP, IR)] += w * gp;
+            n[(IP, IP)] += w * gp * gp;
+        }
+        for a in 0..NP {
+            if active[a] {
+                for b in 0..a {
+                    n[(a, b)] = n[(b, a)];
+                }
+            } else {
+                n[(a, a)] = 1.0;
+            }
+        }
+        (cost, n, rhs)
     }
-    (cost, n, rhs)
+}
+
+/// Hits a [`PhasedPass`] holds; windows are far smaller.
+const PHASED_MAX_HITS: usize = 32;
+
+/// One pass over the hits at a candidate start with the beam phase left free:
+/// per hit the residual at `t_N = 0`, the gradient and the weight. From it come
+/// the best phase, the start's cost and the first normal equations of the fit,
+/// which would otherwise each cost a pass.
+struct PhasedPass {
+    len: usize,
+    r0: [f64; PHASED_MAX_HITS],
+    g: [[f64; NP]; PHASED_MAX_HITS],
+    w: [f64; PHASED_MAX_HITS],
+    /// The start with its best `t_N`.
+    theta: Vec6,
+    cost: f64,
+}
+
+impl PhasedPass {
+    /// `None` for windows longer than `PHASED_MAX_HITS`.
+    fn new(obs: &[Observation], theta: &Vec6) -> Option<Self> {
+        if obs.is_empty() || obs.len() > PHASED_MAX_HITS {
+            return None;
+        }
+        let mut th = *theta;
+        th[ITN] = 0.0;
+        let p = th[IP];
+        let mut pass = Self {
+            len: obs.len(),
+            r0: [0.0; PHASED_MAX_HITS],
+            g: [[0.0; NP]; PHASED_MAX_HITS],
+            w: [0.0; PHASED_MAX_HITS],
+            theta: th,
+            cost: 0.0,
+        };
+        for (i, o) in obs.iter().enumerate() {
+            let (r, g) = residual_and_gradient(o, &th);
+            pass.r0[i] = r;
+            pass.g[i] = g;
+            pass.w[i] = 1.0 / (o.sigma_s * o.sigma_s);
+        }
+        let r0 = &pass.r0[..pass.len];
+        // Residuals wrap at the period: average their offsets from the first one.
+        let reference = r0[0];
+        let mean_offset = r0
+            .iter()
+            .map(|r| wrap_centered(r - reference, p))
+            .sum::<f64>()
+            / r0.len() as f64;
+        let tn = wrap_centered(reference + mean_offset, p);
+        pass.theta[ITN] = tn;
+        pass.cost = r0
+            .iter()
+            .zip(&pass.w[..pass.len])
+            .map(|(r, w)| {
+                let e = wrap_centered(r - tn, p);
+                w * e * e
+            })
+            .sum();
+        Some(pass)
+    }
+
+    /// The normal equations at `self.theta` for `model`, accumulated for
+    /// `active`: a phase shift changes each residual by it (re-wrapped) and the
+    /// period's gradient by the whole rotations the wrap moved.
+    fn normal(&self, model: Model, active: [bool; NP]) -> (f64, Mat6, Vec6) {
+        let (tn, p) = (self.theta[ITN], self.theta[IP]);
+        let mut acc = Accumulator::new(active);
+        for i in 0..self.len {
+            let e = self.r0[i] - tn;
+            let dk = round_fast(e / p);
+            let mut g = self.g[i];
+            g[IP] += dk;
+            acc.add(e - dk * p, &g, self.w[i]);
+        }
+        acc.finish(&self.theta, model)
+    }
 }
 
 /// The beam-north instant that best fits the rest of `theta` (the mean of the
@@ -332,11 +441,14 @@ fn fit(
     mut theta: Vec6,
     model: Model,
     score_for: Option<Model>,
+    start: Option<&PhasedPass>,
 ) -> Result<Fit, SolveError> {
     let active = model.active();
     let accumulate = score_for.map_or(active, |m| m.active());
-    let (mut cost, mut sup_normal, mut sup_rhs) =
-        evaluate_with(obs, excluded, &theta, model, accumulate);
+    let (mut cost, mut sup_normal, mut sup_rhs) = match start {
+        Some(pass) if excluded.is_empty() && pass.theta == theta => pass.normal(model, accumulate),
+        _ => evaluate_with(obs, excluded, &theta, model, accumulate),
+    };
     let (mut normal, mut rhs) = restrict(&sup_normal, &sup_rhs, active);
     let mut lambda = 0.0_f64;
     let mut iterations = 0;
@@ -436,15 +548,13 @@ fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) ->
 
 /// The starting point: the candidate (hint, or a closed-form trio of the newest
 /// rotation) whose phase-matched residual cost over all hits is smallest.
-fn initial(window: &Window<'_>, period_s: f64) -> Option<(f64, Vec6)> {
+fn initial(window: &Window<'_>, period_s: f64) -> Option<Start> {
     let obs = window.obs;
-    let mut best: Option<(f64, Vec6)> = None;
-    let consider = |best: &mut Option<(f64, Vec6)>, pos: Vector2<f64>, vel: Vector2<f64>| {
-        let mut theta = start_theta(pos, vel, period_s);
-        let (tn, cost) = phase_and_cost(obs, &theta);
-        theta[ITN] = tn;
-        if cost.is_finite() && best.as_ref().is_none_or(|(c, _)| cost < *c) {
-            *best = Some((cost, theta));
+    let mut best: Option<Start> = None;
+    let consider = |best: &mut Option<Start>, pos: Vector2<f64>, vel: Vector2<f64>| {
+        let start = Start::at(obs, start_theta(pos, vel, period_s));
+        if start.cost.is_finite() && best.as_ref().is_none_or(|b| start.cost < b.cost) {
+            *best = Some(start);
         }
     };
     if let Some(Hint {
@@ -456,7 +566,7 @@ fn initial(window: &Window<'_>, period_s: f64) -> Option<(f64, Vec6)> {
         // A hint whose residuals are a few sigma is start enough.
         if best
             .as_ref()
-            .is_some_and(|(c, _)| *c <= GOOD_START_CHI2_PER_HIT * obs.len() as f64)
+            .is_some_and(|b| b.cost <= GOOD_START_CHI2_PER_HIT * obs.len() as f64)
         {
             return best;
         }
@@ -480,6 +590,36 @@ fn initial(window: &Window<'_>, period_s: f64) -> Option<(f64, Vec6)> {
         }
     }
     best
+}
+
+/// A starting point: the parameters with their best beam phase, the cost there
+/// and, for windows of up to `PHASED_MAX_HITS` hits, the pass it came from.
+struct Start {
+    theta: Vec6,
+    cost: f64,
+    pass: Option<Box<PhasedPass>>,
+}
+
+impl Start {
+    fn at(obs: &[Observation], theta: Vec6) -> Self {
+        match PhasedPass::new(obs, &theta) {
+            Some(pass) => Self {
+                theta: pass.theta,
+                cost: pass.cost,
+                pass: Some(Box::new(pass)),
+            },
+            None => {
+                let (tn, cost) = phase_and_cost(obs, &theta);
+                let mut theta = theta;
+                theta[ITN] = tn;
+                Self {
+                    theta,
+                    cost,
+                    pass: None,
+                }
+            }
+        }
+    }
 }
 
 /// Restarts for windows whose first fit failed (the slow path, taken rarely): the
@@ -601,6 +741,7 @@ fn fit_with_integrity(
     cfg: &SolverConfig,
     excluded: &mut Vec<usize>,
     screen: bool,
+    start: Option<&PhasedPass>,
 ) -> Result<Fit, SolveError> {
     let obs = window.obs;
     if screen {
@@ -610,7 +751,7 @@ fn fit_with_integrity(
     // A static fit carries the score test for a velocity at no extra pass.
     let score_for =
         (model.motion == FitMotion::Static).then(|| model.with_motion(FitMotion::ConstantVelocity));
-    let mut current = fit(obs, excluded, theta0, model, score_for)?;
+    let mut current = fit(obs, excluded, theta0, model, score_for, start)?;
     loop {
         let m = obs.len() - excluded.len() + model.pseudo_observations();
         let n = model.unknowns();
@@ -654,7 +795,7 @@ fn fit_with_integrity(
             excluded.pop();
             return Err(failure);
         }
-        current = fit(obs, excluded, current.theta, model, score_for)?;
+        current = fit(obs, excluded, current.theta, model, score_for, None)?;
     }
 }
 
@@ -748,10 +889,23 @@ impl Attempt {
         theta: Vec6,
         model: Model,
         cfg: &SolverConfig,
-        mut excluded: Vec<usize>,
+        excluded: Vec<usize>,
         screen: bool,
     ) -> Result<Self, SolveError> {
-        let fit = fit_with_integrity(window, theta, model, cfg, &mut excluded, screen)?;
+        Self::run_from(window, theta, model, cfg, excluded, screen, None)
+    }
+
+    /// [`Attempt::run`] reusing the start's pass over the hits.
+    fn run_from(
+        window: &Window<'_>,
+        theta: Vec6,
+        model: Model,
+        cfg: &SolverConfig,
+        mut excluded: Vec<usize>,
+        screen: bool,
+        start: Option<&PhasedPass>,
+    ) -> Result<Self, SolveError> {
+        let fit = fit_with_integrity(window, theta, model, cfg, &mut excluded, screen, start)?;
         Ok(Self {
             fit,
             model,
@@ -793,10 +947,11 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
     if obs.len() < model.unknowns() {
         return Err(SolveError::TooFewSensors { needed: 3, got });
     }
-    let (start_cost, theta0) =
+    let start =
         initial(&window, period_s).ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
-    let clean_start = start_cost <= GOOD_START_CHI2_PER_HIT * obs.len() as f64;
-    let first = first_fit(&window, cfg, model, theta0, clean_start, period_s)
+    let theta0 = start.theta;
+    let clean_start = start.cost <= GOOD_START_CHI2_PER_HIT * obs.len() as f64;
+    let first = first_fit(&window, cfg, model, &start, clean_start, period_s)
         .map_err(|e| explain_failure(&window, &theta0, period_s, cfg, e))?;
     let (best, sample) = refine_motion(&window, cfg, first);
     finish(&window, best.fit, best.model, best.excluded, sample, cfg)
@@ -811,13 +966,22 @@ fn first_fit(
     window: &Window<'_>,
     cfg: &SolverConfig,
     mut model: Model,
-    theta0: Vec6,
+    start: &Start,
     clean_start: bool,
     period_s: f64,
 ) -> Result<Attempt, SolveError> {
     let obs = window.obs;
+    let theta0 = start.theta;
     let screen = !clean_start;
-    let mut result = Attempt::run(window, theta0, model, cfg, Vec::new(), screen);
+    let mut result = Attempt::run_from(
+        window,
+        theta0,
+        model,
+        cfg,
+        Vec::new(),
+        screen,
+        start.pass.as_deref(),
+    );
     if result.is_err() && model.motion == FitMotion::ConstantTurn {
         model = model.with_motion(FitMotion::ConstantVelocity);
         result = Attempt::run(window, theta0, model, cfg, Vec::new(), screen);
