@@ -233,6 +233,7 @@ impl Accumulator {
     /// with constant bounds: the compiler unrolls this and drops the bounds
     /// checks; inactive parameters get a zero gradient.
     #[inline]
+    #[allow(clippy::needless_range_loop)] // the index form is the one that unrolls
     fn add(&mut self, r: f64, g: &[f64; NP], w: f64) {
         let g: [f64; NP] = std::array::from_fn(|a| g[a] * self.mask[a]);
         self.cost += w * r * r;
