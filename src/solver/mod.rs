@@ -38,6 +38,8 @@ pub struct Observation {
 pub struct Hint {
     pub position_m: Vector2<f64>,
     pub velocity_mps: Vector2<f64>,
+    /// Rate of turn, rad/s clockwise (zero when the last fit modelled none).
+    pub turn_rate_rad_s: f64,
 }
 
 /// What the solver is given for one window.
@@ -214,6 +216,7 @@ pub fn solve(
                 hint: window.hint.map(|h| Hint {
                     position_m: mirror(h.position_m),
                     velocity_mps: mirror(h.velocity_mps),
+                    turn_rate_rad_s: -h.turn_rate_rad_s,
                 }),
                 ..*window
             };

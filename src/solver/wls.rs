@@ -445,6 +445,7 @@ fn fit(
     start: Option<&PhasedPass>,
 ) -> Result<Fit, SolveError> {
     let active = model.active();
+    theta = without_inactive_motion(theta, model);
     let accumulate = score_for.map_or(active, |m| m.active());
     let (mut cost, mut sup_normal, mut sup_rhs) = match start {
         Some(pass) if excluded.is_empty() && pass.theta == theta => pass.normal(model, accumulate),
@@ -541,6 +542,19 @@ fn fit(
     })
 }
 
+/// `theta` with the motion the model does not estimate set to none: a fit holds
+/// inactive parameters at their start values, so a static fit must not start
+/// with a velocity.
+fn without_inactive_motion(mut theta: Vec6, model: Model) -> Vec6 {
+    let active = model.active();
+    for i in [IVX, IVY, IR] {
+        if !active[i] {
+            theta[i] = 0.0;
+        }
+    }
+    theta
+}
+
 fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) -> Vec6 {
     Vec6::from([
         position.x, position.y, velocity.x, velocity.y, 0.0, period_s, 0.0,
@@ -549,11 +563,13 @@ fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) ->
 
 /// The starting point: the candidate (hint, or a closed-form trio of the newest
 /// rotation) whose phase-matched residual cost over all hits is smallest.
-fn initial(window: &Window<'_>, period_s: f64) -> Option<Start> {
+fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
     let obs = window.obs;
     let mut best: Option<Start> = None;
-    let consider = |best: &mut Option<Start>, pos: Vector2<f64>, vel: Vector2<f64>| {
-        let start = Start::at(obs, start_theta(pos, vel, period_s));
+    let consider = |best: &mut Option<Start>, pos: Vector2<f64>, vel: Vector2<f64>, rot: f64| {
+        let mut theta = start_theta(pos, vel, period_s);
+        theta[IR] = rot;
+        let start = Start::at(obs, without_inactive_motion(theta, model));
         if start.cost.is_finite() && best.as_ref().is_none_or(|b| start.cost < b.cost) {
             *best = Some(start);
         }
@@ -561,9 +577,10 @@ fn initial(window: &Window<'_>, period_s: f64) -> Option<Start> {
     if let Some(Hint {
         position_m,
         velocity_mps,
+        turn_rate_rad_s,
     }) = window.hint
     {
-        consider(&mut best, position_m, velocity_mps);
+        consider(&mut best, position_m, velocity_mps, turn_rate_rad_s);
         // A hint whose residuals are a few sigma is start enough.
         if best
             .as_ref()
@@ -582,7 +599,7 @@ fn initial(window: &Window<'_>, period_s: f64) -> Option<Start> {
         for start in 0..n {
             let (i, j, k) = (start, (start + third) % n, (start + 2 * third) % n);
             if let Some((v, _)) = paper::trio_fix(&sweep[i], &sweep[j], &sweep[k], period_s) {
-                consider(&mut best, v, Vector2::zeros());
+                consider(&mut best, v, Vector2::zeros(), 0.0);
                 tried += 1;
                 if tried == 2 {
                     break;
@@ -948,8 +965,8 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
     if obs.len() < model.unknowns() {
         return Err(SolveError::TooFewSensors { needed: 3, got });
     }
-    let start =
-        initial(&window, period_s).ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
+    let start = initial(&window, period_s, model)
+        .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
     let theta0 = start.theta;
     let clean_start = start.cost <= GOOD_START_CHI2_PER_HIT * obs.len() as f64;
     let first = first_fit(&window, cfg, model, &start, clean_start, period_s)
