@@ -21,6 +21,14 @@ pub const EMBEDDED_DEFAULT: &str = include_str!("../config/scenarios/rhine.toml"
 /// positioning service; a service config ignores them so one file can serve both.
 pub const SCENARIO_KEYS: [&str; 2] = ["simulation", "vessels"];
 
+/// Top-level keys that configure the daemon around the core (`[server]`,
+/// `[tracking]`). They are parsed on their own, so [`RawConfig`] keeps its shape.
+pub const DAEMON_KEYS: [&str; 2] = ["server", "tracking"];
+
+/// Prefix of the environment variables that override file keys:
+/// `BEAMFIX_SERVER__HTTP_ADDR=0.0.0.0:8080` sets `server.http_addr`.
+pub const ENV_PREFIX: &str = "BEAMFIX_";
+
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read {path}: {source}")]
@@ -44,6 +52,8 @@ pub enum ConfigError {
     },
     #[error("coordinate frame: {0}")]
     Frame(#[from] GeoError),
+    #[error("environment variable {name}: {reason}")]
+    Env { name: String, reason: &'static str },
 }
 
 // ---------------------------------------------------------------------------
@@ -419,6 +429,10 @@ pub struct Config {
     pub radar: RadarConfig,
     pub grouping: GroupingConfig,
     pub solver: SolverConfig,
+    /// The daemon's listeners, queues and timeouts (`[server]`).
+    pub server: ServerConfig,
+    /// The per-vessel motion filter (`[tracking]`).
+    pub tracking: TrackingConfig,
 }
 
 fn check_positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
@@ -450,12 +464,33 @@ impl Config {
 
     /// Parses and validates TOML text; scenario-only tables are ignored.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        Self::from_toml_with_env(text, std::iter::empty())
+    }
+
+    /// Parses TOML text with `BEAMFIX_SECTION__KEY` overrides applied on top
+    /// (see [`apply_env_overrides`]); `vars` is normally `std::env::vars()`.
+    pub fn from_toml_with_env(
+        text: &str,
+        vars: impl IntoIterator<Item = (String, String)>,
+    ) -> Result<Self, ConfigError> {
         let mut table: toml::Table = toml::from_str(text)?;
+        apply_env_overrides(&mut table, vars)?;
         for key in SCENARIO_KEYS {
             table.remove(key);
         }
+        let raw_server: RawServer = match table.remove("server") {
+            Some(v) => v.try_into()?,
+            None => RawServer::default(),
+        };
+        let raw_tracking: RawTracking = match table.remove("tracking") {
+            Some(v) => v.try_into()?,
+            None => RawTracking::default(),
+        };
         let raw: RawConfig = toml::Value::Table(table).try_into()?;
-        Self::validate(raw)
+        let mut config = Self::validate(raw)?;
+        config.server = ServerConfig::validate(&raw_server)?;
+        config.tracking = TrackingConfig::validate(&raw_tracking)?;
+        Ok(config)
     }
 
     /// Turns a parsed file into a validated config.
@@ -522,10 +557,340 @@ impl Config {
                 integrity_false_alarm: s.integrity_false_alarm,
                 max_exclusions: s.max_exclusions,
             },
+            server: ServerConfig::validate(&RawServer::default())?,
+            tracking: TrackingConfig::validate(&RawTracking::default())?,
         })
     }
 }
 
 fn ms_to_ns(ms: u64) -> i64 {
     i64::try_from(ms.saturating_mul(1_000_000)).unwrap_or(i64::MAX)
+}
+
+// ---------------------------------------------------------------------------
+// The daemon around the core: `[server]` and `[tracking]`, both optional.
+
+/// `[server]` as written. Every key has a default, so a core config (or scenario)
+/// file without the table serves as is, on loopback.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawServer {
+    pub udp_addr: std::net::SocketAddr,
+    pub tcp_addr: std::net::SocketAddr,
+    pub http_addr: std::net::SocketAddr,
+    pub metrics_addr: std::net::SocketAddr,
+    pub hit_queue_capacity: usize,
+    pub udp_recv_buffer_bytes: usize,
+    pub tcp_max_connections: usize,
+    pub tcp_idle_timeout_s: f64,
+    pub http_max_body_bytes: usize,
+    pub ws_max_clients: usize,
+    pub ws_broadcast_capacity: usize,
+    pub ws_send_queue_messages: usize,
+    pub ws_max_pending_messages: usize,
+    pub ws_max_stall_ms: u64,
+    pub sensor_offline_after_s: f64,
+    pub snapshot_interval_ms: u64,
+    pub max_clock_ahead_s: f64,
+    pub shutdown_grace_ms: u64,
+}
+
+impl Default for RawServer {
+    fn default() -> Self {
+        let loopback = |port: u16| std::net::SocketAddr::from(([127, 0, 0, 1], port));
+        Self {
+            udp_addr: loopback(4700),
+            tcp_addr: loopback(4701),
+            http_addr: loopback(8080),
+            metrics_addr: loopback(9100),
+            hit_queue_capacity: 65_536,
+            udp_recv_buffer_bytes: 4 << 20,
+            tcp_max_connections: 256,
+            tcp_idle_timeout_s: 300.0,
+            http_max_body_bytes: 4 << 20,
+            ws_max_clients: 64,
+            ws_broadcast_capacity: 16_384,
+            ws_send_queue_messages: 16,
+            ws_max_pending_messages: 4096,
+            ws_max_stall_ms: 10_000,
+            sensor_offline_after_s: 30.0,
+            snapshot_interval_ms: 100,
+            max_clock_ahead_s: 5.0,
+            shutdown_grace_ms: 5000,
+        }
+    }
+}
+
+/// `[tracking]` as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawTracking {
+    pub accel_sigma_mps2: f64,
+    pub initial_speed_sigma_mps: f64,
+    pub gate_false_alarm: f64,
+    pub reset_after_gate_failures: u32,
+    pub stale_after_s: f64,
+    pub expire_after_s: f64,
+    pub history_points: usize,
+}
+
+impl Default for RawTracking {
+    fn default() -> Self {
+        Self {
+            accel_sigma_mps2: 0.2,
+            initial_speed_sigma_mps: 10.0,
+            gate_false_alarm: 1e-4,
+            reset_after_gate_failures: 3,
+            stale_after_s: 10.0,
+            expire_after_s: 120.0,
+            history_points: 256,
+        }
+    }
+}
+
+/// The daemon's listeners, queue capacities and timeouts, validated.
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    pub udp_addr: std::net::SocketAddr,
+    pub tcp_addr: std::net::SocketAddr,
+    pub http_addr: std::net::SocketAddr,
+    pub metrics_addr: std::net::SocketAddr,
+    /// Hits waiting for the pipeline task, at most.
+    pub hit_queue_capacity: usize,
+    /// Requested kernel receive buffer of the UDP socket (the kernel may cap it).
+    pub udp_recv_buffer_bytes: usize,
+    pub tcp_max_connections: usize,
+    pub tcp_idle_timeout: std::time::Duration,
+    pub http_max_body_bytes: usize,
+    pub ws_max_clients: usize,
+    /// Messages the fan-out to WebSocket clients holds before a slow client lags.
+    pub ws_broadcast_capacity: usize,
+    /// Messages queued to one client's socket writer.
+    pub ws_send_queue_messages: usize,
+    /// Coalesced messages one client may have pending before it is disconnected.
+    pub ws_max_pending_messages: usize,
+    /// How long a client may accept nothing while messages wait before it is
+    /// disconnected.
+    pub ws_max_stall: std::time::Duration,
+    pub sensor_offline_after: std::time::Duration,
+    pub snapshot_interval: std::time::Duration,
+    /// How far hit times may run ahead of the wall clock before they stop moving
+    /// the pipeline's expiry clock (a sensor with a wrong clock cannot expire
+    /// everybody else).
+    pub max_clock_ahead_ns: i64,
+    pub shutdown_grace: std::time::Duration,
+}
+
+impl ServerConfig {
+    pub fn validate(raw: &RawServer) -> Result<Self, ConfigError> {
+        let at_least_one = |key: &'static str, value: usize| {
+            if value >= 1 {
+                Ok(value)
+            } else {
+                Err(ConfigError::OutOfRange {
+                    key,
+                    requirement: "at least 1",
+                    value: value as f64,
+                })
+            }
+        };
+        check_positive("server.tcp_idle_timeout_s", raw.tcp_idle_timeout_s)?;
+        check_positive("server.sensor_offline_after_s", raw.sensor_offline_after_s)?;
+        check_positive("server.max_clock_ahead_s", raw.max_clock_ahead_s)?;
+        if raw.snapshot_interval_ms == 0 {
+            return Err(ConfigError::OutOfRange {
+                key: "server.snapshot_interval_ms",
+                requirement: "at least 1",
+                value: 0.0,
+            });
+        }
+        Ok(Self {
+            udp_addr: raw.udp_addr,
+            tcp_addr: raw.tcp_addr,
+            http_addr: raw.http_addr,
+            metrics_addr: raw.metrics_addr,
+            hit_queue_capacity: at_least_one("server.hit_queue_capacity", raw.hit_queue_capacity)?,
+            udp_recv_buffer_bytes: raw.udp_recv_buffer_bytes,
+            tcp_max_connections: at_least_one(
+                "server.tcp_max_connections",
+                raw.tcp_max_connections,
+            )?,
+            tcp_idle_timeout: std::time::Duration::from_secs_f64(raw.tcp_idle_timeout_s),
+            http_max_body_bytes: at_least_one(
+                "server.http_max_body_bytes",
+                raw.http_max_body_bytes,
+            )?,
+            ws_max_clients: at_least_one("server.ws_max_clients", raw.ws_max_clients)?,
+            ws_broadcast_capacity: at_least_one(
+                "server.ws_broadcast_capacity",
+                raw.ws_broadcast_capacity,
+            )?,
+            ws_send_queue_messages: at_least_one(
+                "server.ws_send_queue_messages",
+                raw.ws_send_queue_messages,
+            )?,
+            ws_max_pending_messages: at_least_one(
+                "server.ws_max_pending_messages",
+                raw.ws_max_pending_messages,
+            )?,
+            ws_max_stall: std::time::Duration::from_millis(raw.ws_max_stall_ms),
+            sensor_offline_after: std::time::Duration::from_secs_f64(raw.sensor_offline_after_s),
+            snapshot_interval: std::time::Duration::from_millis(raw.snapshot_interval_ms),
+            max_clock_ahead_ns: (raw.max_clock_ahead_s * 1e9) as i64,
+            shutdown_grace: std::time::Duration::from_millis(raw.shutdown_grace_ms),
+        })
+    }
+}
+
+/// The per-vessel constant-velocity filter, validated.
+#[derive(Debug, Clone)]
+pub struct TrackingConfig {
+    /// 1-sigma of the white-noise acceleration the filter allows, m/s^2.
+    pub accel_sigma_mps2: f64,
+    /// 1-sigma of each velocity component of a new track without a fitted
+    /// velocity, m/s.
+    pub initial_speed_sigma_mps: f64,
+    /// Probability that a consistent fix fails the innovation gate.
+    pub gate_false_alarm: f64,
+    /// Consecutive gated-out fixes after which the track restarts from the newest.
+    pub reset_after_gate_failures: u32,
+    pub stale_after_ns: i64,
+    pub expire_after_ns: i64,
+    /// Track points kept per vessel for `/vessels/{emitter}/track`.
+    pub history_points: usize,
+}
+
+impl TrackingConfig {
+    pub fn validate(raw: &RawTracking) -> Result<Self, ConfigError> {
+        check_positive("tracking.accel_sigma_mps2", raw.accel_sigma_mps2)?;
+        check_positive(
+            "tracking.initial_speed_sigma_mps",
+            raw.initial_speed_sigma_mps,
+        )?;
+        check_positive("tracking.stale_after_s", raw.stale_after_s)?;
+        check_positive("tracking.expire_after_s", raw.expire_after_s)?;
+        if !(raw.gate_false_alarm > 0.0 && raw.gate_false_alarm < 0.5) {
+            return Err(ConfigError::OutOfRange {
+                key: "tracking.gate_false_alarm",
+                requirement: "a probability in (0, 0.5)",
+                value: raw.gate_false_alarm,
+            });
+        }
+        if raw.expire_after_s < raw.stale_after_s {
+            return Err(ConfigError::OutOfRange {
+                key: "tracking.expire_after_s",
+                requirement: "at least tracking.stale_after_s",
+                value: raw.expire_after_s,
+            });
+        }
+        Ok(Self {
+            accel_sigma_mps2: raw.accel_sigma_mps2,
+            initial_speed_sigma_mps: raw.initial_speed_sigma_mps,
+            gate_false_alarm: raw.gate_false_alarm,
+            reset_after_gate_failures: raw.reset_after_gate_failures.max(1),
+            stale_after_ns: (raw.stale_after_s * 1e9) as i64,
+            expire_after_ns: (raw.expire_after_s * 1e9) as i64,
+            history_points: raw.history_points,
+        })
+    }
+}
+
+/// Applies `BEAMFIX_SECTION__KEY=value` variables to a parsed file: the name
+/// after the prefix is split at `__` into a lower-case key path, and the value is
+/// read as a TOML value (`8080`, `true`, `[1, 2]`), or as a string when it is not
+/// one (`0.0.0.0:8080`). Variables without `__` (such as `BEAMFIX_LOG`) are not
+/// config keys and are skipped; a misspelt key is caught later as an unknown key.
+pub fn apply_env_overrides(
+    table: &mut toml::Table,
+    vars: impl IntoIterator<Item = (String, String)>,
+) -> Result<(), ConfigError> {
+    for (name, value) in vars {
+        let Some(rest) = name.strip_prefix(ENV_PREFIX) else {
+            continue;
+        };
+        if !rest.contains("__") {
+            continue;
+        }
+        let path: Vec<String> = rest.split("__").map(str::to_ascii_lowercase).collect();
+        if path.iter().any(String::is_empty) {
+            return Err(ConfigError::Env {
+                name,
+                reason: "empty key segment",
+            });
+        }
+        let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(value.clone()));
+        let (last, parents) = path.split_last().ok_or(ConfigError::Env {
+            name: name.clone(),
+            reason: "no key",
+        })?;
+        let mut node = &mut *table;
+        for segment in parents {
+            let entry = node
+                .entry(segment.clone())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            node = entry.as_table_mut().ok_or(ConfigError::Env {
+                name: name.clone(),
+                reason: "a key on its path is not a table",
+            })?;
+        }
+        node.insert(last.clone(), parsed);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod daemon_config_tests {
+    use super::*;
+
+    fn vars(list: &[(&str, &str)]) -> Vec<(String, String)> {
+        list.iter()
+            .map(|(k, v)| ((*k).to_owned(), (*v).to_owned()))
+            .collect()
+    }
+
+    #[test]
+    fn a_file_without_server_table_gets_loopback_defaults() {
+        let c = Config::embedded_default().expect("default");
+        assert!(c.server.http_addr.ip().is_loopback());
+        assert_eq!(c.server.hit_queue_capacity, 65_536);
+        assert_eq!(c.tracking.history_points, 256);
+    }
+
+    #[test]
+    fn environment_overrides_file_keys_and_parses_values() {
+        let c = Config::from_toml_with_env(
+            EMBEDDED_DEFAULT,
+            vars(&[
+                ("BEAMFIX_SERVER__HTTP_ADDR", "0.0.0.0:18080"),
+                ("BEAMFIX_SERVER__HIT_QUEUE_CAPACITY", "128"),
+                ("BEAMFIX_TRACKING__STALE_AFTER_S", "3.5"),
+                ("BEAMFIX_LOG", "debug"),
+                ("OTHER__THING", "x"),
+            ]),
+        )
+        .expect("valid");
+        assert_eq!(c.server.http_addr.port(), 18080);
+        assert_eq!(c.server.hit_queue_capacity, 128);
+        assert_eq!(c.tracking.stale_after_ns, 3_500_000_000);
+    }
+
+    #[test]
+    fn a_misspelt_environment_key_is_an_error() {
+        let err = Config::from_toml_with_env(
+            EMBEDDED_DEFAULT,
+            vars(&[("BEAMFIX_SERVER__HTTP_ADR", "0.0.0.0:1")]),
+        )
+        .expect_err("unknown key");
+        assert!(err.to_string().contains("http_adr"), "{err}");
+    }
+
+    #[test]
+    fn a_zero_queue_capacity_is_rejected() {
+        let text = format!("{EMBEDDED_DEFAULT}\n[server]\nhit_queue_capacity = 0\n");
+        let err = Config::from_toml(&text).expect_err("invalid");
+        assert!(err.to_string().contains("hit_queue_capacity"), "{err}");
+    }
 }

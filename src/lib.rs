@@ -19,6 +19,21 @@
 //! - [`evaluate`]: the accuracy benchmark (Monte Carlo against the bound).
 //! - [`cli`]: the commands (`simulate`, `locate`, `bench`), the only file I/O.
 //!
+//! The daemon (`beamfix serve`, `demo`), a thin async shell around the core:
+//!
+//! - [`tracker`]: per-vessel constant-velocity Kalman filter over fixes (pure).
+//! - [`sensor_status`]: per-sensor hit counts, rate, online/offline (pure).
+//! - [`engine`]: pipeline + tracker + sensor status, owned by one task (pure).
+//! - [`ingest`]: UDP and TCP sockets around [`wire`], bounded queue to the engine.
+//! - [`publish`]: REST, WebSocket stream, GeoJSON, OpenAPI; DTOs at the edge.
+//! - [`metrics`]: every metric name, one registry, served on its own port.
+//! - [`app`]: binds, owns channels, runs the tasks, graceful shutdown.
+//! - [`feed`]: the simulator as a live sensor network (UDP/TCP sender).
+//! - [`loadtest`]: the loopback ingest, latency and memory benchmarks.
+//!
+//! Invariant: only `ingest`, `publish`, `app`, `feed` and `loadtest` use tokio;
+//! `tracker`, `sensor_status` and `engine` take time as an argument.
+//!
 //! # Architecture invariants
 //!
 //! - The core (`model`, `config` once parsed, `wire`, `sweep`, `solver`,
@@ -29,14 +44,23 @@
 //! - Every rejected input has a reason with a fixed label, for counting.
 //! - Units are in names: `_m`, `_s`, `_ns`, `_deg`, `_mps`.
 
+// pub mod app;
 pub mod cli;
 pub mod config;
+pub mod engine;
 pub mod evaluate;
+// pub mod feed;
 pub mod geo;
+pub mod ingest;
+// pub mod loadtest;
+pub mod metrics;
 pub mod model;
 pub mod pipeline;
+// pub mod publish;
 pub mod records;
+pub mod sensor_status;
 pub mod sim;
 pub mod solver;
 pub mod sweep;
+pub mod tracker;
 pub mod wire;

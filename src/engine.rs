@@ -1,0 +1,289 @@
+//! The daemon's state machine (pure, synchronous, clock-free): the core's
+//! [`Pipeline`] for grouping and solving, the [`Tracker`] over its fixes, sensor
+//! status, and what each vessel last produced, with cheap snapshots of it all for
+//! the REST API and new WebSocket clients.
+//!
+//! One task owns an `Engine` (see `app`); nothing else mutates it, so nothing here
+//! locks. Process time (`now_ns`) is an argument; data time is the hits' own.
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::sync::Arc;
+
+use crate::config::Config;
+use crate::model::{EmitterId, Hit};
+use crate::pipeline::{Fix, NoFix, Output, Pipeline};
+use crate::sensor_status::{SensorStatus, SensorView};
+use crate::sweep::{Pending, Rejection};
+use crate::tracker::{Estimate, HistoryPoint, Measurement, Tracker, UpdateKind, VesselTrack};
+
+/// What one hit led to.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Step {
+    Rejected(Rejection),
+    Pending(Pending),
+    Fix { fix: Box<Fix>, track: UpdateKind },
+    NoFix(NoFix),
+}
+
+/// What the engine remembers of a vessel besides its track.
+#[derive(Debug, Clone, Default)]
+struct VesselState {
+    last_fix: Option<Fix>,
+    last_nofix: Option<NoFix>,
+    fixes: u64,
+    nofixes: u64,
+    last_activity_ns: i64,
+}
+
+/// A vessel as the REST API and new WebSocket clients see it.
+#[derive(Debug, Clone)]
+pub struct VesselSnapshot {
+    pub emitter: EmitterId,
+    pub last_fix: Option<Fix>,
+    pub last_nofix: Option<NoFix>,
+    pub fixes: u64,
+    pub nofixes: u64,
+    pub track: Option<TrackSnapshot>,
+}
+
+/// A track at snapshot time.
+#[derive(Debug, Clone)]
+pub struct TrackSnapshot {
+    pub estimate: Estimate,
+    /// Process time of its last update, ns.
+    pub updated_at_ns: i64,
+    pub updates: u64,
+    pub history: Vec<HistoryPoint>,
+}
+
+impl TrackSnapshot {
+    fn of(track: &VesselTrack) -> Self {
+        Self {
+            estimate: track.estimate,
+            updated_at_ns: track.updated_at_ns,
+            updates: track.updates,
+            history: track.history.iter().copied().collect(),
+        }
+    }
+}
+
+/// Everything at one instant. Vessels are shared between snapshots: only those
+/// that changed are rebuilt.
+#[derive(Debug, Clone, Default)]
+pub struct Snapshot {
+    /// Process time the snapshot was taken, ns.
+    pub taken_at_ns: i64,
+    pub vessels: Arc<BTreeMap<String, Arc<VesselSnapshot>>>,
+    pub sensors: Vec<SensorView>,
+}
+
+/// The pipeline, tracker and sensor status of one daemon.
+#[derive(Debug)]
+pub struct Engine {
+    config: Arc<Config>,
+    pipeline: Pipeline,
+    tracker: Tracker,
+    sensors: SensorStatus,
+    vessels: HashMap<EmitterId, VesselState>,
+    /// Vessels changed since the last snapshot.
+    dirty: HashSet<EmitterId>,
+    removed: Vec<EmitterId>,
+    published: Arc<BTreeMap<String, Arc<VesselSnapshot>>>,
+    newest_hit_ns: Option<i64>,
+}
+
+impl Engine {
+    #[must_use]
+    pub fn new(config: Arc<Config>) -> Self {
+        let offline_after_ns =
+            i64::try_from(config.server.sensor_offline_after.as_nanos()).unwrap_or(i64::MAX);
+        Self {
+            pipeline: Pipeline::new(Config::clone(&config), config.solver.method),
+            tracker: Tracker::new(config.tracking.clone()),
+            sensors: SensorStatus::new(config.network.len(), offline_after_ns),
+            vessels: HashMap::new(),
+            dirty: HashSet::new(),
+            removed: Vec::new(),
+            published: Arc::default(),
+            newest_hit_ns: None,
+            config,
+        }
+    }
+
+    #[must_use]
+    pub fn config(&self) -> &Arc<Config> {
+        &self.config
+    }
+
+    /// Feeds one decoded hit, received at process time `now_ns`.
+    pub fn push(&mut self, hit: &Hit, now_ns: i64) -> Step {
+        self.sensors.record(hit.sensor, now_ns, hit.t_ns);
+        self.newest_hit_ns = Some(self.newest_hit_ns.map_or(hit.t_ns, |t| t.max(hit.t_ns)));
+        match self.pipeline.push(hit) {
+            Err(rejection) => Step::Rejected(rejection),
+            Ok(Output::Pending(pending)) => Step::Pending(pending),
+            Ok(Output::Fix(fix)) => {
+                let track = self
+                    .tracker
+                    .update(&fix.emitter, &Measurement::from_fix(&fix), now_ns);
+                let v = self.vessels.entry(fix.emitter.clone()).or_default();
+                v.fixes += 1;
+                v.last_activity_ns = now_ns;
+                v.last_fix = Some(fix.clone());
+                self.dirty.insert(fix.emitter.clone());
+                Step::Fix {
+                    fix: Box::new(fix),
+                    track,
+                }
+            }
+            Ok(Output::NoFix(nofix)) => {
+                let v = self.vessels.entry(nofix.emitter.clone()).or_default();
+                v.nofixes += 1;
+                v.last_activity_ns = now_ns;
+                v.last_nofix = Some(nofix.clone());
+                self.dirty.insert(nofix.emitter.clone());
+                Step::NoFix(nofix)
+            }
+        }
+    }
+
+    /// The current track of a vessel.
+    #[must_use]
+    pub fn track(&self, emitter: &EmitterId) -> Option<&VesselTrack> {
+        self.tracker.get(emitter)
+    }
+
+    #[must_use]
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+
+    /// Vessels with a live track.
+    #[must_use]
+    pub fn active_vessels(&self) -> usize {
+        self.tracker.len()
+    }
+
+    #[must_use]
+    pub fn sensors_online(&self, now_ns: i64) -> usize {
+        self.sensors.online(now_ns)
+    }
+
+    /// Forgets vessels silent for `tracking.expire_after` of process time and lets
+    /// the core forget silent emitters; returns the vessels removed.
+    ///
+    /// The core's expiry runs on data time: the newest hit time seen, but never
+    /// more than `server.max_clock_ahead` past `wall_ns`, so one sensor with a clock
+    /// far in the future cannot make every other emitter look silent.
+    pub fn expire(&mut self, now_ns: i64, wall_ns: i64) -> Vec<EmitterId> {
+        if let Some(newest) = self.newest_hit_ns {
+            let cap = wall_ns.saturating_add(self.config.server.max_clock_ahead_ns);
+            self.pipeline.expire(newest.min(cap));
+        }
+        let mut gone = self.tracker.expire(now_ns);
+        let limit = self.config.tracking.expire_after_ns;
+        let tracker = &self.tracker;
+        self.vessels.retain(|emitter, v| {
+            let keep = tracker.get(emitter).is_some()
+                || now_ns.saturating_sub(v.last_activity_ns) <= limit;
+            if !keep && !gone.contains(emitter) {
+                gone.push(emitter.clone());
+            }
+            keep
+        });
+        for e in &gone {
+            self.dirty.remove(e);
+            self.removed.push(e.clone());
+        }
+        gone
+    }
+
+    /// A snapshot at process time `now_ns`, rebuilding only vessels that changed.
+    pub fn snapshot(&mut self, now_ns: i64) -> Snapshot {
+        if !self.dirty.is_empty() || !self.removed.is_empty() {
+            let map = Arc::make_mut(&mut self.published);
+            for e in self.removed.drain(..) {
+                map.remove(e.as_str());
+            }
+            for e in self.dirty.drain() {
+                let Some(v) = self.vessels.get(&e) else {
+                    continue;
+                };
+                let snapshot = VesselSnapshot {
+                    emitter: e.clone(),
+                    last_fix: v.last_fix.clone(),
+                    last_nofix: v.last_nofix.clone(),
+                    fixes: v.fixes,
+                    nofixes: v.nofixes,
+                    track: self.tracker.get(&e).map(TrackSnapshot::of),
+                };
+                map.insert(e.as_str().to_owned(), Arc::new(snapshot));
+            }
+        }
+        Snapshot {
+            taken_at_ns: now_ns,
+            vessels: self.published.clone(),
+            sensors: self.sensors.views(now_ns).collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::Scenario;
+
+    fn rhine() -> (Arc<Config>, Vec<Hit>) {
+        let mut scenario = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
+        scenario.simulation.duration_s = 60.0;
+        let out = scenario.run();
+        (Arc::new(scenario.config), out.hits)
+    }
+
+    #[test]
+    fn simulated_traffic_gives_tracks_for_every_vessel() {
+        let (config, hits) = rhine();
+        let mut engine = Engine::new(config);
+        let mut fixes = 0_u64;
+        for (i, h) in hits.iter().enumerate() {
+            if let Step::Fix { .. } = engine.push(h, i as i64) {
+                fixes += 1;
+            }
+        }
+        assert!(fixes > hits.len() as u64 / 2, "{fixes} fixes from {} hits", hits.len());
+        assert_eq!(engine.active_vessels(), 3);
+        let snap = engine.snapshot(hits.len() as i64);
+        assert_eq!(snap.vessels.len(), 3);
+        let total: u64 = snap.vessels.values().map(|v| v.fixes).sum();
+        assert_eq!(total, fixes);
+        let sensor_hits: u64 = snap.sensors.iter().map(|s| s.hits_total).sum();
+        assert_eq!(sensor_hits, hits.len() as u64);
+    }
+
+    #[test]
+    fn snapshots_share_unchanged_vessels() {
+        let (config, hits) = rhine();
+        let mut engine = Engine::new(config);
+        for h in &hits {
+            engine.push(h, 0);
+        }
+        let a = engine.snapshot(0);
+        let b = engine.snapshot(1);
+        assert!(Arc::ptr_eq(&a.vessels, &b.vessels));
+    }
+
+    #[test]
+    fn silent_vessels_expire_and_leave_the_snapshot() {
+        let (config, hits) = rhine();
+        let expire_after = config.tracking.expire_after_ns;
+        let mut engine = Engine::new(config);
+        for h in &hits {
+            engine.push(h, 0);
+        }
+        engine.snapshot(0);
+        assert!(engine.expire(expire_after, 0).is_empty());
+        let gone = engine.expire(expire_after + 1, 0);
+        assert_eq!(gone.len(), 3);
+        assert!(engine.snapshot(expire_after + 1).vessels.is_empty());
+    }
+}

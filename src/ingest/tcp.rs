@@ -1,0 +1,129 @@
+//! The TCP source: many sensors, each an NDJSON stream that may reconnect at any
+//! time. A connection waits for room in the queue (backpressure reaches the
+//! sensor through TCP), is closed when idle too long, and its bad lines are counted
+//! without closing it. Connections beyond the limit are refused and counted.
+
+use std::sync::Arc;
+
+use tokio::io::AsyncReadExt;
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::Semaphore;
+use tokio::time::Instant;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+
+use super::frame::LineFramer;
+use super::{HitSender, LineDecoder, Transport};
+use crate::config::Config;
+use crate::metrics::Metrics;
+use crate::wire::MAX_LINE_BYTES;
+
+/// Bytes read from a connection at a time.
+const READ_BYTES: usize = 16 * 1024;
+
+/// Accepts until `shutdown`; connections run on `tasks`.
+pub async fn run(
+    listener: TcpListener,
+    config: Arc<Config>,
+    hits: HitSender,
+    metrics: Metrics,
+    shutdown: CancellationToken,
+    tasks: TaskTracker,
+) {
+    let slots = Arc::new(Semaphore::new(config.server.tcp_max_connections));
+    loop {
+        let accepted = tokio::select! {
+            biased;
+            () = shutdown.cancelled() => break,
+            a = listener.accept() => a,
+        };
+        let (stream, peer) = match accepted {
+            Ok(a) => a,
+            Err(e) => {
+                // Out of file descriptors and the like: log, and keep accepting.
+                tracing::warn!(error = %e, "TCP accept failed");
+                continue;
+            }
+        };
+        let Ok(permit) = slots.clone().try_acquire_owned() else {
+            metrics.tcp_connections_rejected.inc();
+            tracing::warn!(%peer, "TCP connection refused: connection limit reached");
+            continue;
+        };
+        let (config, hits, metrics, shutdown) = (
+            config.clone(),
+            hits.clone(),
+            metrics.clone(),
+            shutdown.clone(),
+        );
+        tasks.spawn(async move {
+            metrics.tcp_connections.inc();
+            tracing::debug!(%peer, "TCP sensor connected");
+            let end = connection(stream, config, hits, &metrics, shutdown).await;
+            metrics.tcp_connections.dec();
+            tracing::debug!(%peer, end, "TCP sensor disconnected");
+            drop(permit);
+        });
+    }
+    tracing::debug!("TCP source stopped");
+}
+
+/// Serves one connection; returns why it ended.
+async fn connection(
+    mut stream: TcpStream,
+    config: Arc<Config>,
+    hits: HitSender,
+    metrics: &Metrics,
+    shutdown: CancellationToken,
+) -> &'static str {
+    let idle = config.server.tcp_idle_timeout;
+    let mut decoder = LineDecoder::new(config, Transport::Tcp, metrics);
+    let mut framer = LineFramer::new(MAX_LINE_BYTES);
+    let mut buf = vec![0_u8; READ_BYTES];
+    loop {
+        let read = tokio::select! {
+            biased;
+            () = shutdown.cancelled() => return "shutdown",
+            r = tokio::time::timeout(idle, stream.read(&mut buf)) => r,
+        };
+        let n = match read {
+            Err(_) => return "idle",
+            Ok(Err(_)) => return "error",
+            Ok(Ok(n)) => n,
+        };
+        let now = Instant::now();
+        if n == 0 {
+            if let Some(line) = framer.finish() {
+                let decoded = match line {
+                    Ok(l) => decoder.decode(l, now).ok(),
+                    Err(t) => {
+                        decoder.too_long(t.len);
+                        None
+                    }
+                };
+                if let Some(hit) = decoded {
+                    if hits.send(hit).await.is_err() {
+                        return "pipeline closed";
+                    }
+                }
+            }
+            return "closed";
+        }
+        framer.extend(&buf[..n]);
+        loop {
+            let decoded = match framer.next_line() {
+                None => break,
+                Some(Ok(line)) => decoder.decode(line, now).ok(),
+                Some(Err(t)) => {
+                    decoder.too_long(t.len);
+                    None
+                }
+            };
+            if let Some(hit) = decoded {
+                if hits.send(hit).await.is_err() {
+                    return "pipeline closed";
+                }
+            }
+        }
+    }
+}
