@@ -36,6 +36,66 @@ pub enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Run the positioning daemon: UDP/TCP/HTTP ingest, REST, WebSocket, metrics.
+    Serve(ServeArgs),
+    /// Run the daemon on the embedded Rhine scenario, fed live by the simulator
+    /// over UDP and TCP.
+    Demo(DemoArgs),
+}
+
+/// Listen addresses that override `[server]` (port 0 picks a free port).
+#[derive(Debug, Args)]
+pub struct ListenArgs {
+    /// UDP hit ingest address.
+    #[arg(long)]
+    pub udp: Option<std::net::SocketAddr>,
+    /// TCP hit ingest address.
+    #[arg(long)]
+    pub tcp: Option<std::net::SocketAddr>,
+    /// HTTP API (REST, WebSocket, hit upload) address.
+    #[arg(long)]
+    pub http: Option<std::net::SocketAddr>,
+    /// Prometheus metrics address.
+    #[arg(long)]
+    pub metrics: Option<std::net::SocketAddr>,
+}
+
+impl ListenArgs {
+    /// Applies the given addresses to `config.server`.
+    pub fn apply(&self, config: &mut Config) {
+        let s = &mut config.server;
+        if let Some(a) = self.udp {
+            s.udp_addr = a;
+        }
+        if let Some(a) = self.tcp {
+            s.tcp_addr = a;
+        }
+        if let Some(a) = self.http {
+            s.http_addr = a;
+        }
+        if let Some(a) = self.metrics {
+            s.metrics_addr = a;
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// Service config (TOML, see config/beamfix.toml); the embedded default when
+    /// omitted. `BEAMFIX_SECTION__KEY` environment variables override its keys.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub listen: ListenArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    #[command(flatten)]
+    pub listen: ListenArgs,
+    /// Replay speed, times real time.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
 }
 
 #[derive(Debug, Args)]
@@ -55,6 +115,13 @@ pub struct SimulateArgs {
     /// Overrides the scenario's duration, seconds.
     #[arg(long)]
     pub duration_s: Option<f64>,
+    /// Send the hits to a running daemon (`udp://HOST:PORT` or `tcp://HOST:PORT`)
+    /// in real time, shifted to start now, instead of writing them.
+    #[arg(long)]
+    pub send: Option<crate::feed::Target>,
+    /// With `--send`: replay speed, times real time.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
 }
 
 #[derive(Debug, Args)]
@@ -80,6 +147,12 @@ pub struct LocateArgs {
 pub enum BenchCommand {
     /// Monte Carlo accuracy of both methods against the Cramér–Rao bound.
     Accuracy(crate::evaluate::AccuracyArgs),
+    /// Sustained UDP ingest rate on loopback, hits received vs processed.
+    Ingest(crate::loadtest::IngestArgs),
+    /// Hit-to-WebSocket latency on loopback at a fixed hit rate.
+    Latency(crate::loadtest::LatencyArgs),
+    /// Memory per tracked vessel (RSS growth with N vessels).
+    Memory(crate::loadtest::MemoryArgs),
 }
 
 /// Loads a config file, or the embedded default.
@@ -127,14 +200,37 @@ pub fn simulate(args: &SimulateArgs) -> Result<()> {
         anyhow::ensure!(d > 0.0 && d.is_finite(), "--duration-s must be positive");
         scenario.simulation.duration_s = d;
     }
-    let out = scenario.run();
+    let mut out = scenario.run();
     let net = &scenario.config.network;
-    let mut w = open_output(&args.output)?;
-    for h in &out.hits {
-        serde_json::to_writer(&mut w, &HitRecord::new(h, net))?;
-        w.write_all(b"\n")?;
+    if let Some(target) = args.send {
+        anyhow::ensure!(
+            args.speed > 0.0 && args.speed.is_finite(),
+            "--speed must be positive"
+        );
+        let first_ns = out.hits.first().map_or(0, |h| h.t_ns);
+        crate::feed::shift_for_replay(&mut out.hits, crate::app::wall_clock_ns(), args.speed);
+        let shift = out.hits.first().map_or(0, |h| h.t_ns) - first_ns;
+        for t in &mut out.truth {
+            t.t_ns += shift;
+        }
+        let report = runtime()?.block_on(async {
+            let shutdown = tokio_util::sync::CancellationToken::new();
+            let token = shutdown.clone();
+            tokio::spawn(async move {
+                crate::app::shutdown_signal().await;
+                token.cancel();
+            });
+            crate::feed::send(&out.hits, net, |_| target, args.speed, &shutdown).await
+        })?;
+        tracing::info!(?report, "sent");
+    } else {
+        let mut w = open_output(&args.output)?;
+        for h in &out.hits {
+            serde_json::to_writer(&mut w, &HitRecord::new(h, net))?;
+            w.write_all(b"\n")?;
+        }
+        w.flush()?;
     }
-    w.flush()?;
     if let Some(path) = &args.truth {
         let mut w = open_output(&path.to_string_lossy())?;
         for t in &out.truth {
@@ -151,6 +247,57 @@ pub fn simulate(args: &SimulateArgs) -> Result<()> {
         "simulated"
     );
     Ok(())
+}
+
+/// The multi-threaded tokio runtime the daemon commands run on.
+pub fn runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("start the async runtime")
+}
+
+/// Loads a service config (or the embedded default) with environment overrides.
+pub fn load_service_config(path: Option<&Path>) -> Result<Config> {
+    let (text, name) = match path {
+        Some(p) => (
+            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => (
+            crate::config::EMBEDDED_DEFAULT.to_owned(),
+            "embedded default".to_owned(),
+        ),
+    };
+    Config::from_toml_with_env(&text, std::env::vars()).with_context(|| format!("config {name}"))
+}
+
+/// `beamfix serve`.
+pub fn serve(args: &ServeArgs) -> Result<()> {
+    let mut config = load_service_config(args.config.as_deref())?;
+    args.listen.apply(&mut config);
+    runtime()?.block_on(async {
+        let app = crate::app::App::bind(config).await?;
+        let shutdown = tokio_util::sync::CancellationToken::new();
+        let token = shutdown.clone();
+        tokio::spawn(async move {
+            crate::app::shutdown_signal().await;
+            token.cancel();
+        });
+        app.run(shutdown).await
+    })
+}
+
+/// `beamfix demo`.
+pub fn demo(args: &DemoArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.speed > 0.0 && args.speed.is_finite(),
+        "--speed must be positive"
+    );
+    let mut config = load_service_config(None)?;
+    args.listen.apply(&mut config);
+    let scenario = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).context("scenario")?;
+    runtime()?.block_on(crate::app::demo(config, scenario, args.speed))
 }
 
 /// Counts of one `locate` run, reported at the end.

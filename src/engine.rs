@@ -16,10 +16,17 @@ use crate::sensor_status::{SensorStatus, SensorView};
 use crate::sweep::{Pending, Rejection};
 use crate::tracker::{Estimate, HistoryPoint, Measurement, Tracker, UpdateKind, VesselTrack};
 
+/// Rejection label of a hit stamped too far ahead of the wall clock.
+pub const REASON_AHEAD_OF_CLOCK: &str = "ahead_of_clock";
+
 /// What one hit led to.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Step {
     Rejected(Rejection),
+    /// The hit is stamped more than `server.max_clock_ahead` after the wall clock:
+    /// its sensor's clock is wrong. Accepting it would make it its emitter's newest
+    /// hit and every true hit after it "too late".
+    AheadOfClock { ahead_ms: i64 },
     Pending(Pending),
     Fix { fix: Box<Fix>, track: UpdateKind },
     NoFix(NoFix),
@@ -115,9 +122,16 @@ impl Engine {
         &self.config
     }
 
-    /// Feeds one decoded hit, received at process time `now_ns`.
-    pub fn push(&mut self, hit: &Hit, now_ns: i64) -> Step {
+    /// Feeds one decoded hit, received at process time `now_ns` when the wall
+    /// clock read `wall_ns` (ns since the epoch).
+    pub fn push(&mut self, hit: &Hit, now_ns: i64, wall_ns: i64) -> Step {
         self.sensors.record(hit.sensor, now_ns, hit.t_ns);
+        let ahead_ns = hit.t_ns.saturating_sub(wall_ns);
+        if ahead_ns > self.config.server.max_clock_ahead_ns {
+            return Step::AheadOfClock {
+                ahead_ms: ahead_ns / 1_000_000,
+            };
+        }
         self.newest_hit_ns = Some(self.newest_hit_ns.map_or(hit.t_ns, |t| t.max(hit.t_ns)));
         match self.pipeline.push(hit) {
             Err(rejection) => Step::Rejected(rejection),
@@ -246,7 +260,7 @@ mod tests {
         let mut engine = Engine::new(config);
         let mut fixes = 0_u64;
         for (i, h) in hits.iter().enumerate() {
-            if let Step::Fix { .. } = engine.push(h, i as i64) {
+            if let Step::Fix { .. } = engine.push(h, i as i64, i64::MAX) {
                 fixes += 1;
             }
         }
@@ -261,11 +275,35 @@ mod tests {
     }
 
     #[test]
+    fn a_hit_from_the_future_is_rejected_and_does_not_block_its_emitter() {
+        let (config, hits) = rhine();
+        let mut engine = Engine::new(config);
+        let wall = hits.last().map_or(0, |h| h.t_ns);
+        let mut fixes_after = 0;
+        for (i, h) in hits.iter().enumerate() {
+            if i == 100 {
+                let mut bad = h.clone();
+                bad.t_ns += 3_600_000_000_000;
+                assert!(matches!(
+                    engine.push(&bad, 0, wall),
+                    Step::AheadOfClock { .. }
+                ));
+            }
+            if let Step::Fix { .. } = engine.push(h, 0, wall) {
+                if i > 100 {
+                    fixes_after += 1;
+                }
+            }
+        }
+        assert!(fixes_after > 100, "{fixes_after} fixes after the bad hit");
+    }
+
+    #[test]
     fn snapshots_share_unchanged_vessels() {
         let (config, hits) = rhine();
         let mut engine = Engine::new(config);
         for h in &hits {
-            engine.push(h, 0);
+            engine.push(h, 0, i64::MAX);
         }
         let a = engine.snapshot(0);
         let b = engine.snapshot(1);
@@ -278,7 +316,7 @@ mod tests {
         let expire_after = config.tracking.expire_after_ns;
         let mut engine = Engine::new(config);
         for h in &hits {
-            engine.push(h, 0);
+            engine.push(h, 0, i64::MAX);
         }
         engine.snapshot(0);
         assert!(engine.expire(expire_after, 0).is_empty());

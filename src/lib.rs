@@ -44,19 +44,19 @@
 //! - Every rejected input has a reason with a fixed label, for counting.
 //! - Units are in names: `_m`, `_s`, `_ns`, `_deg`, `_mps`.
 
-// pub mod app;
+pub mod app;
 pub mod cli;
 pub mod config;
 pub mod engine;
 pub mod evaluate;
-// pub mod feed;
+pub mod feed;
 pub mod geo;
 pub mod ingest;
-// pub mod loadtest;
+pub mod loadtest;
 pub mod metrics;
 pub mod model;
 pub mod pipeline;
-// pub mod publish;
+pub mod publish;
 pub mod records;
 pub mod sensor_status;
 pub mod sim;

@@ -27,6 +27,11 @@ fn main() -> ExitCode {
         Command::Simulate(a) => cli::simulate(a),
         Command::Locate(a) => cli::locate(a),
         Command::Bench(BenchCommand::Accuracy(a)) => beamfix::evaluate::run_accuracy(a),
+        Command::Bench(BenchCommand::Ingest(a)) => beamfix::loadtest::ingest(a),
+        Command::Bench(BenchCommand::Latency(a)) => beamfix::loadtest::latency(a),
+        Command::Bench(BenchCommand::Memory(a)) => beamfix::loadtest::memory(a),
+        Command::Serve(a) => cli::serve(a),
+        Command::Demo(a) => cli::demo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

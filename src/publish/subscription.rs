@@ -120,6 +120,13 @@ impl Filter {
         Ok(Self { emitters, bbox })
     }
 
+    /// Whether the emitter part of the filter passes `emitter` (for messages
+    /// without a position, such as tombstones).
+    #[must_use]
+    pub fn matches_emitter(&self, emitter: &str) -> bool {
+        self.emitters.as_ref().is_none_or(|set| set.contains(emitter))
+    }
+
     /// Whether a message about `emitter`, last known at `position` (lat, lon
     /// degrees), is for this client. With a box, a vessel of unknown position is
     /// not.

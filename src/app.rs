@@ -1,0 +1,583 @@
+//! The daemon: binds every socket ([`App::bind`], so tests bind port 0 and read
+//! the addresses back), owns the channels, runs the tasks, and shuts down
+//! gracefully ([`App::run`] until its cancellation token fires, then a drain
+//! bounded by `server.shutdown_grace`).
+//!
+//! ```text
+//! UDP ─┐  decode, try_send (drops counted)      bounded mpsc          ┌─ watch<Snapshot> ─ REST, new WS clients
+//! TCP ─┼─────────────────────────────────────► engine task (Engine) ──┤
+//! HTTP ┘  decode, send().await (backpressure)                         └─ broadcast<StreamEvent> ─ WS clients
+//! ```
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::Context;
+use tokio::net::{TcpListener, UdpSocket};
+use tokio::sync::{broadcast, mpsc, watch, Semaphore};
+use tokio::time::Instant;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+
+use crate::config::Config;
+use crate::engine::{Engine, Snapshot, Step};
+use crate::ingest::{self, IngestHit, Transport};
+use crate::metrics::{Metrics, TransportCounters};
+use crate::publish::dto::Views;
+use crate::publish::{self, AppState, EventKind, StreamEvent};
+
+/// Hits the engine takes from its queue at a time.
+const ENGINE_BATCH: usize = 512;
+/// How often silent vessels and emitters are expired.
+const EXPIRE_EVERY: Duration = Duration::from_secs(1);
+
+/// The daemon's process clock: nanoseconds since it started, on tokio's clock
+/// (so paused-time tests control it).
+#[derive(Debug, Clone, Copy)]
+pub struct Clock {
+    start: Instant,
+}
+
+impl Clock {
+    #[must_use]
+    pub fn new() -> Self {
+        Self {
+            start: Instant::now(),
+        }
+    }
+
+    #[must_use]
+    pub fn now_ns(&self) -> i64 {
+        self.ns_at(Instant::now())
+    }
+
+    /// Process time of an instant, ns (0 for instants before the start).
+    #[must_use]
+    pub fn ns_at(&self, t: Instant) -> i64 {
+        i64::try_from(t.saturating_duration_since(self.start).as_nanos()).unwrap_or(i64::MAX)
+    }
+}
+
+impl Default for Clock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// UTC now, ns since the Unix epoch (the hits' time scale).
+#[must_use]
+pub fn wall_clock_ns() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+}
+
+/// Where the daemon listens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Addrs {
+    pub udp: SocketAddr,
+    pub tcp: SocketAddr,
+    pub http: SocketAddr,
+    pub metrics: SocketAddr,
+}
+
+/// A bound, not yet running daemon.
+#[derive(Debug)]
+pub struct App {
+    config: Arc<Config>,
+    udp: UdpSocket,
+    tcp: TcpListener,
+    http: TcpListener,
+    metrics_listener: TcpListener,
+    metrics: Metrics,
+    events: broadcast::Sender<Arc<StreamEvent>>,
+    addrs: Addrs,
+}
+
+impl App {
+    /// Binds every listener of `config.server`; port 0 picks a free port.
+    pub async fn bind(config: Config) -> anyhow::Result<Self> {
+        let server = &config.server;
+        let udp = ingest::udp::bind(server.udp_addr, server.udp_recv_buffer_bytes)
+            .with_context(|| format!("bind UDP {}", server.udp_addr))?;
+        let tcp = TcpListener::bind(server.tcp_addr)
+            .await
+            .with_context(|| format!("bind TCP {}", server.tcp_addr))?;
+        let http = TcpListener::bind(server.http_addr)
+            .await
+            .with_context(|| format!("bind HTTP {}", server.http_addr))?;
+        let metrics_listener = TcpListener::bind(server.metrics_addr)
+            .await
+            .with_context(|| format!("bind metrics {}", server.metrics_addr))?;
+        let addrs = Addrs {
+            udp: udp.local_addr()?,
+            tcp: tcp.local_addr()?,
+            http: http.local_addr()?,
+            metrics: metrics_listener.local_addr()?,
+        };
+        let (events, _) = broadcast::channel(server.ws_broadcast_capacity);
+        let metrics = Metrics::new().context("metrics registry")?;
+        tracing::info!(
+            udp = %addrs.udp,
+            tcp = %addrs.tcp,
+            http = %addrs.http,
+            metrics = %addrs.metrics,
+            network = %config.network.name,
+            sensors = config.network.len(),
+            method = config.solver.method.as_str(),
+            "listening"
+        );
+        Ok(Self {
+            config: Arc::new(config),
+            udp,
+            tcp,
+            http,
+            metrics_listener,
+            metrics,
+            events,
+            addrs,
+        })
+    }
+
+    #[must_use]
+    pub fn addrs(&self) -> Addrs {
+        self.addrs
+    }
+
+    /// The daemon's metrics (shared with the running daemon).
+    #[must_use]
+    pub fn metrics(&self) -> Metrics {
+        self.metrics.clone()
+    }
+
+    /// A receiver of the stream's messages, as a WebSocket client gets them.
+    #[must_use]
+    pub fn subscribe(&self) -> broadcast::Receiver<Arc<StreamEvent>> {
+        self.events.subscribe()
+    }
+
+    /// Runs until `shutdown` is cancelled, then stops taking input, lets the engine
+    /// drain its queue and the servers close their connections, for at most
+    /// `server.shutdown_grace`.
+    pub async fn run(self, shutdown: CancellationToken) -> anyhow::Result<()> {
+        let config = self.config;
+        let metrics = self.metrics;
+        let tasks = TaskTracker::new();
+        let clock = Clock::new();
+        let views = Views::new(config.clone());
+        let (hit_tx, hit_rx) = mpsc::channel(config.server.hit_queue_capacity);
+        let (snapshot_tx, snapshot_rx) = watch::channel(Arc::new(Snapshot::default()));
+
+        tasks.spawn(ingest::udp::run(
+            self.udp,
+            config.clone(),
+            hit_tx.clone(),
+            metrics.clone(),
+            shutdown.clone(),
+        ));
+        tasks.spawn(ingest::tcp::run(
+            self.tcp,
+            config.clone(),
+            hit_tx.clone(),
+            metrics.clone(),
+            shutdown.clone(),
+            tasks.clone(),
+        ));
+        let driver = EngineDriver {
+            engine: Engine::new(config.clone()),
+            views: views.clone(),
+            events: self.events.clone(),
+            snapshots: snapshot_tx,
+            counters: Transport::ALL.map(|t| metrics.transport(t)),
+            labels: LabelCaches::default(),
+            metrics: metrics.clone(),
+            clock,
+        };
+        tasks.spawn(driver.run(hit_rx));
+
+        let state = AppState {
+            views,
+            metrics: metrics.clone(),
+            snapshot: snapshot_rx,
+            events: self.events,
+            hits: hit_tx,
+            shutdown: shutdown.clone(),
+            ws_slots: Arc::new(Semaphore::new(config.server.ws_max_clients)),
+            clock,
+        };
+        let router = publish::app(state);
+        let token = shutdown.clone();
+        tasks.spawn(async move {
+            let served = axum::serve(self.http, router)
+                .with_graceful_shutdown(token.cancelled_owned())
+                .await;
+            if let Err(e) = served {
+                tracing::error!(error = %e, "HTTP server failed");
+            }
+        });
+        let token = shutdown.clone();
+        let metrics_router = publish::metrics_app(metrics);
+        tasks.spawn(async move {
+            let served = axum::serve(self.metrics_listener, metrics_router)
+                .with_graceful_shutdown(token.cancelled_owned())
+                .await;
+            if let Err(e) = served {
+                tracing::error!(error = %e, "metrics server failed");
+            }
+        });
+        tasks.close();
+
+        shutdown.cancelled().await;
+        tracing::info!(grace = ?config.server.shutdown_grace, "shutting down");
+        if tokio::time::timeout(config.server.shutdown_grace, tasks.wait())
+            .await
+            .is_err()
+        {
+            tracing::warn!(
+                unfinished = tasks.len(),
+                "grace period over; abandoning unfinished tasks"
+            );
+        } else {
+            tracing::info!("stopped");
+        }
+        Ok(())
+    }
+}
+
+/// Resolves when the process gets SIGINT (Ctrl-C) or SIGTERM.
+pub async fn shutdown_signal() {
+    let interrupt = async {
+        if let Err(e) = tokio::signal::ctrl_c().await {
+            tracing::error!(error = %e, "cannot listen for Ctrl-C");
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "cannot listen for SIGTERM");
+                std::future::pending::<()>().await;
+            }
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        () = interrupt => tracing::info!("SIGINT"),
+        () = terminate => tracing::info!("SIGTERM"),
+    }
+}
+
+/// Counters resolved once per label, so the hot path does not hash label sets.
+#[derive(Debug, Default)]
+struct LabelCaches {
+    fixes: HashMap<&'static str, prometheus::IntCounter>,
+    nofixes: HashMap<&'static str, prometheus::IntCounter>,
+    pending: HashMap<&'static str, prometheus::IntCounter>,
+    track_updates: HashMap<&'static str, prometheus::IntCounter>,
+}
+
+fn cached<'a>(
+    cache: &'a mut HashMap<&'static str, prometheus::IntCounter>,
+    vec: &prometheus::IntCounterVec,
+    label: &'static str,
+) -> &'a prometheus::IntCounter {
+    cache
+        .entry(label)
+        .or_insert_with(|| vec.with_label_values(&[label]))
+}
+
+/// The engine task: the only owner of the [`Engine`].
+struct EngineDriver {
+    engine: Engine,
+    views: Views,
+    events: broadcast::Sender<Arc<StreamEvent>>,
+    snapshots: watch::Sender<Arc<Snapshot>>,
+    counters: [TransportCounters; 3],
+    labels: LabelCaches,
+    metrics: Metrics,
+    clock: Clock,
+}
+
+impl EngineDriver {
+    /// Runs until every sender of the queue is gone (the sources stopped), so the
+    /// queue is drained on shutdown.
+    async fn run(mut self, mut hits: mpsc::Receiver<IngestHit>) {
+        let server = self.engine.config().server.clone();
+        let mut batch = Vec::with_capacity(ENGINE_BATCH);
+        let mut snapshot_tick = tokio::time::interval(server.snapshot_interval);
+        snapshot_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let mut expire_tick = tokio::time::interval(EXPIRE_EVERY);
+        expire_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        loop {
+            tokio::select! {
+                n = hits.recv_many(&mut batch, ENGINE_BATCH) => {
+                    if n == 0 {
+                        break;
+                    }
+                    let wall_ns = wall_clock_ns();
+                    for hit in batch.drain(..) {
+                        self.handle(hit, wall_ns);
+                    }
+                }
+                _ = snapshot_tick.tick() => self.publish_snapshot(hits.len()),
+                _ = expire_tick.tick() => self.expire(),
+            }
+        }
+        self.publish_snapshot(0);
+        tracing::debug!("engine stopped: queue drained");
+    }
+
+    fn handle(&mut self, ingest: IngestHit, wall_ns: i64) {
+        let idx = Transport::ALL
+            .iter()
+            .position(|t| *t == ingest.transport)
+            .unwrap_or(0);
+        self.counters[idx].processed.inc();
+        let now_ns = self.clock.ns_at(ingest.received_at);
+        let started = Instant::now();
+        let step = self.engine.push(&ingest.hit, now_ns, wall_ns);
+        let listening = self.events.receiver_count() > 0;
+        match step {
+            Step::Rejected(r) => self.metrics.reject(ingest.transport, r.reason()),
+            Step::AheadOfClock { .. } => {
+                self.metrics
+                    .reject(ingest.transport, crate::engine::REASON_AHEAD_OF_CLOCK);
+            }
+            Step::Pending(p) => {
+                cached(&mut self.labels.pending, &self.metrics.pending, p.reason()).inc();
+            }
+            Step::Fix { fix, track } => {
+                self.metrics
+                    .solve_seconds
+                    .observe(started.elapsed().as_secs_f64());
+                let method = fix.solution.method.as_str();
+                cached(&mut self.labels.fixes, &self.metrics.fixes, method).inc();
+                cached(
+                    &mut self.labels.track_updates,
+                    &self.metrics.track_updates,
+                    track.as_str(),
+                )
+                .inc();
+                self.metrics.fix_drms_meters.observe(fix.solution.drms_m());
+                if listening {
+                    let position = self
+                        .engine
+                        .track(&fix.emitter)
+                        .and_then(|t| self.views.geodetic(t.estimate.position_m()))
+                        .or(Some((fix.lat_deg, fix.lon_deg)));
+                    self.send(
+                        EventKind::Fix,
+                        &fix.emitter,
+                        position,
+                        self.views.fix_message(&fix, ingest.hit.t_ns),
+                    );
+                    if track.changed() {
+                        if let Some(t) = self.engine.track(&fix.emitter) {
+                            let text = serde_json::to_string(&self.views.track_record(
+                                fix.emitter.as_str(),
+                                &t.estimate,
+                                t.updates,
+                                0,
+                                Some(track.as_str()),
+                            ));
+                            if let Ok(text) = text {
+                                self.send(EventKind::Track, &fix.emitter, position, text);
+                            }
+                        }
+                    }
+                }
+                self.metrics
+                    .hit_to_publish_seconds
+                    .observe(ingest.received_at.elapsed().as_secs_f64());
+            }
+            Step::NoFix(nofix) => {
+                self.metrics
+                    .solve_seconds
+                    .observe(started.elapsed().as_secs_f64());
+                cached(
+                    &mut self.labels.nofixes,
+                    &self.metrics.nofixes,
+                    nofix.error.reason(),
+                )
+                .inc();
+                if listening {
+                    let position = self
+                        .engine
+                        .track(&nofix.emitter)
+                        .and_then(|t| self.views.geodetic(t.estimate.position_m()));
+                    self.send(
+                        EventKind::NoFix,
+                        &nofix.emitter,
+                        position,
+                        self.views.nofix_message(&nofix),
+                    );
+                }
+            }
+        }
+    }
+
+    fn send(
+        &self,
+        kind: EventKind,
+        emitter: &crate::model::EmitterId,
+        position_deg: Option<(f64, f64)>,
+        json: String,
+    ) {
+        let event = StreamEvent {
+            kind,
+            emitter: emitter.clone(),
+            position_deg,
+            json: json.into(),
+        };
+        // An error only means nobody listens right now.
+        let _ = self.events.send(Arc::new(event));
+    }
+
+    fn publish_snapshot(&mut self, queued: usize) {
+        let now_ns = self.clock.now_ns();
+        let snapshot = self.engine.snapshot(now_ns);
+        self.metrics
+            .vessels_active
+            .set(i64::try_from(self.engine.active_vessels()).unwrap_or(i64::MAX));
+        self.metrics
+            .sensors_online
+            .set(i64::try_from(self.engine.sensors_online(now_ns)).unwrap_or(i64::MAX));
+        let depth = &self.metrics.queue_depth;
+        depth
+            .with_label_values(&["hits"])
+            .set(i64::try_from(queued).unwrap_or(i64::MAX));
+        depth
+            .with_label_values(&["ws_broadcast"])
+            .set(i64::try_from(self.events.len()).unwrap_or(i64::MAX));
+        self.snapshots.send_replace(Arc::new(snapshot));
+    }
+
+    fn expire(&mut self) {
+        let gone = self.engine.expire(self.clock.now_ns(), wall_clock_ns());
+        for emitter in &gone {
+            self.metrics.tracks_expired.inc();
+            tracing::info!(emitter = %emitter, "track expired");
+            if self.events.receiver_count() > 0 {
+                self.send(
+                    EventKind::Expired,
+                    emitter,
+                    None,
+                    Views::expired_message(emitter.as_str()),
+                );
+            }
+        }
+    }
+}
+
+/// `beamfix demo`: the daemon on `config`, fed `scenario` live (shifted to now,
+/// looping with a new seed each round) over UDP for the first half of the sensors
+/// and TCP for the rest, with each vessel's track logged every few seconds.
+pub async fn demo(
+    config: Config,
+    mut scenario: crate::sim::Scenario,
+    speed: f64,
+) -> anyhow::Result<()> {
+    let app = App::bind(config).await?;
+    let addrs = app.addrs();
+    tracing::info!(
+        "demo: live positions at ws://{}/api/v1/stream and http://{}/api/v1/vessels \
+         (metrics http://{}/metrics); Ctrl-C stops",
+        addrs.http,
+        addrs.http,
+        addrs.metrics
+    );
+    let shutdown = CancellationToken::new();
+    let token = shutdown.clone();
+    tokio::spawn(async move {
+        shutdown_signal().await;
+        token.cancel();
+    });
+    let logger = tokio::spawn(log_tracks(app.subscribe(), shutdown.clone()));
+    let daemon = tokio::spawn(app.run(shutdown.clone()));
+    let n_sensors = scenario.config.network.len();
+    let route = move |hit: &crate::model::Hit| {
+        if hit.sensor.get() < n_sensors / 2 {
+            crate::feed::Target::Udp(addrs.udp)
+        } else {
+            crate::feed::Target::Tcp(addrs.tcp)
+        }
+    };
+    while !shutdown.is_cancelled() {
+        let mut out = scenario.run();
+        crate::feed::shift_for_replay(&mut out.hits, wall_clock_ns(), speed);
+        tracing::info!(
+            hits = out.hits.len(),
+            vessels = scenario.vessels.len(),
+            duration_s = scenario.simulation.duration_s,
+            speed,
+            "demo: feeding the simulated Rhine scenario"
+        );
+        let report = crate::feed::send(
+            &out.hits,
+            &scenario.config.network,
+            route,
+            speed,
+            &shutdown,
+        )
+        .await?;
+        tracing::info!(?report, "demo: scenario round finished");
+        scenario.simulation.seed = scenario.simulation.seed.wrapping_add(1);
+    }
+    daemon.await.context("daemon task")??;
+    logger.abort();
+    Ok(())
+}
+
+/// Logs each vessel's track at most every few seconds, from the stream.
+async fn log_tracks(
+    mut events: broadcast::Receiver<Arc<StreamEvent>>,
+    shutdown: CancellationToken,
+) {
+    const EVERY: Duration = Duration::from_secs(5);
+    let mut last_logged: HashMap<crate::model::EmitterId, Instant> = HashMap::new();
+    loop {
+        let event = tokio::select! {
+            () = shutdown.cancelled() => return,
+            e = events.recv() => e,
+        };
+        let event = match event {
+            Ok(e) => e,
+            Err(broadcast::error::RecvError::Lagged(n)) => {
+                tracing::debug!(missed = n, "demo log fell behind");
+                continue;
+            }
+            Err(broadcast::error::RecvError::Closed) => return,
+        };
+        if event.kind != EventKind::Track {
+            continue;
+        }
+        let now = Instant::now();
+        if last_logged
+            .get(&event.emitter)
+            .is_some_and(|t| now.duration_since(*t) < EVERY)
+        {
+            continue;
+        }
+        last_logged.insert(event.emitter.clone(), now);
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(event.json.as_str()) else {
+            continue;
+        };
+        let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN);
+        tracing::info!(
+            emitter = %event.emitter,
+            lat = format_args!("{:.6}", num("lat")),
+            lon = format_args!("{:.6}", num("lon")),
+            sog_mps = format_args!("{:.2}", num("sog_mps")),
+            cog_deg = format_args!("{:.1}", num("cog_deg")),
+            drms_m = format_args!("{:.2}", num("drms_m")),
+            "vessel"
+        );
+    }
+}
