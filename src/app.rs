@@ -519,14 +519,8 @@ pub async fn demo(
             speed,
             "demo: feeding the simulated Rhine scenario"
         );
-        let report = crate::feed::send(
-            &out.hits,
-            &scenario.config.network,
-            route,
-            speed,
-            &shutdown,
-        )
-        .await?;
+        let report =
+            crate::feed::send(&out.hits, &scenario.config.network, route, speed, &shutdown).await?;
         tracing::info!(?report, "demo: scenario round finished");
         scenario.simulation.seed = scenario.simulation.seed.wrapping_add(1);
     }
@@ -569,7 +563,11 @@ async fn log_tracks(
         let Ok(v) = serde_json::from_str::<serde_json::Value>(event.json.as_str()) else {
             continue;
         };
-        let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN);
+        let num = |k: &str| {
+            v.get(k)
+                .and_then(serde_json::Value::as_f64)
+                .unwrap_or(f64::NAN)
+        };
         tracing::info!(
             emitter = %event.emitter,
             lat = format_args!("{:.6}", num("lat")),

@@ -26,9 +26,14 @@ pub enum Step {
     /// The hit is stamped more than `server.max_clock_ahead` after the wall clock:
     /// its sensor's clock is wrong. Accepting it would make it its emitter's newest
     /// hit and every true hit after it "too late".
-    AheadOfClock { ahead_ms: i64 },
+    AheadOfClock {
+        ahead_ms: i64,
+    },
     Pending(Pending),
-    Fix { fix: Box<Fix>, track: UpdateKind },
+    Fix {
+        fix: Box<Fix>,
+        track: UpdateKind,
+    },
     NoFix(NoFix),
 }
 
@@ -264,7 +269,11 @@ mod tests {
                 fixes += 1;
             }
         }
-        assert!(fixes > hits.len() as u64 / 2, "{fixes} fixes from {} hits", hits.len());
+        assert!(
+            fixes > hits.len() as u64 / 2,
+            "{fixes} fixes from {} hits",
+            hits.len()
+        );
         assert_eq!(engine.active_vessels(), 3);
         let snap = engine.snapshot(hits.len() as i64);
         assert_eq!(snap.vessels.len(), 3);

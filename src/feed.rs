@@ -48,7 +48,9 @@ impl std::str::FromStr for Target {
         } else if let Some(rest) = s.strip_prefix("tcp://") {
             Ok(Self::Tcp(parse(rest)?))
         } else {
-            Err(format!("{s:?}: expected udp://HOST:PORT or tcp://HOST:PORT"))
+            Err(format!(
+                "{s:?}: expected udp://HOST:PORT or tcp://HOST:PORT"
+            ))
         }
     }
 }
@@ -181,7 +183,11 @@ pub async fn send(
             match route(hit) {
                 Target::Udp(addr) => {
                     if udp.is_none() {
-                        let local = if addr.is_ipv6() { "[::]:0" } else { "0.0.0.0:0" };
+                        let local = if addr.is_ipv6() {
+                            "[::]:0"
+                        } else {
+                            "0.0.0.0:0"
+                        };
                         udp = Some(
                             UdpSocket::bind(local)
                                 .await
@@ -272,17 +278,14 @@ mod tests {
             assert!(h.t_ns <= sent + 1, "stamped {} sent {sent}", h.t_ns);
         }
         assert!((hits[100].t_ns - (wall_start + 10_000_000_000)).abs() <= 1);
-        let mut live: Vec<Hit> = (0..3).map(|k| hit(k)).collect();
+        let mut live: Vec<Hit> = (0..3).map(hit).collect();
         shift_for_replay(&mut live, wall_start, 1.0);
         assert_eq!(live[0].t_ns, wall_start);
     }
 
     #[test]
     fn speed_scales_the_schedule() {
-        assert_eq!(
-            due_offset(0, 2_000_000_000, 1.0),
-            Duration::from_secs(2)
-        );
+        assert_eq!(due_offset(0, 2_000_000_000, 1.0), Duration::from_secs(2));
         assert_eq!(
             due_offset(0, 2_000_000_000, 4.0),
             Duration::from_millis(500)

@@ -6,6 +6,12 @@ pub struct IngestArgs {}
 pub struct LatencyArgs {}
 #[derive(Debug, clap::Args)]
 pub struct MemoryArgs {}
-pub fn ingest(_: &IngestArgs) -> anyhow::Result<()> { anyhow::bail!("not yet") }
-pub fn latency(_: &LatencyArgs) -> anyhow::Result<()> { anyhow::bail!("not yet") }
-pub fn memory(_: &MemoryArgs) -> anyhow::Result<()> { anyhow::bail!("not yet") }
+pub fn ingest(_: &IngestArgs) -> anyhow::Result<()> {
+    anyhow::bail!("not yet")
+}
+pub fn latency(_: &LatencyArgs) -> anyhow::Result<()> {
+    anyhow::bail!("not yet")
+}
+pub fn memory(_: &MemoryArgs) -> anyhow::Result<()> {
+    anyhow::bail!("not yet")
+}

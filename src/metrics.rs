@@ -139,10 +139,7 @@ impl Metrics {
                 "sensors_online",
                 "Sensors heard within the offline timeout."
             )?),
-            ws_clients: reg!(IntGauge::new(
-                "ws_clients",
-                "Connected WebSocket clients."
-            )?),
+            ws_clients: reg!(IntGauge::new("ws_clients", "Connected WebSocket clients.")?),
             ws_messages_sent: reg!(IntCounter::new(
                 "ws_messages_sent_total",
                 "Messages handed to WebSocket clients' sockets."
@@ -228,7 +225,9 @@ mod tests {
         m.queue_depth.with_label_values(&["hits"]).set(3);
         let text = m.render();
         assert!(text.contains("beamfix_hits_received_total{transport=\"udp\"} 1"));
-        assert!(text.contains("beamfix_hits_rejected_total{reason=\"malformed\",transport=\"tcp\"} 1"));
+        assert!(
+            text.contains("beamfix_hits_rejected_total{reason=\"malformed\",transport=\"tcp\"} 1")
+        );
         assert!(text.contains("beamfix_solve_seconds_bucket"));
         assert!(text.contains("beamfix_queue_depth{queue=\"hits\"} 3"));
     }

@@ -459,9 +459,17 @@ mod tests {
         // Within three of its own sigmas, and those sigmas are small.
         let sog_sigma = est.sog_sigma_mps();
         assert!(sog_sigma < 0.5, "sog sigma {sog_sigma}");
-        assert!((est.sog_mps() - 4.0).abs() < 3.0 * sog_sigma, "sog {}", est.sog_mps());
+        assert!(
+            (est.sog_mps() - 4.0).abs() < 3.0 * sog_sigma,
+            "sog {}",
+            est.sog_mps()
+        );
         let cog_sigma = est.cog_sigma_deg().expect("moving");
-        assert!((est.cog_deg() - 45.0).abs() < 3.0 * cog_sigma, "cog {}", est.cog_deg());
+        assert!(
+            (est.cog_deg() - 45.0).abs() < 3.0 * cog_sigma,
+            "cog {}",
+            est.cog_deg()
+        );
         let truth = v * (199.0 * 2.4);
         let err = (est.position_m() - truth).norm();
         assert!(err < 3.0 * est.drms_m(), "smoothed position is {err} m off");
@@ -541,8 +549,10 @@ mod tests {
 
     #[test]
     fn history_is_bounded() {
-        let mut raw = RawTracking::default();
-        raw.history_points = 5;
+        let raw = RawTracking {
+            history_points: 5,
+            ..RawTracking::default()
+        };
         let mut tracker = Tracker::new(TrackingConfig::validate(&raw).expect("valid"));
         let e = EmitterId::new("E-6");
         for k in 0..20 {

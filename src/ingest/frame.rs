@@ -156,6 +156,9 @@ mod tests {
         let mut f = LineFramer::new(64);
         f.extend(b"a\nlast");
         assert_eq!(collect(&mut f), vec![Ok(b"a".to_vec())]);
-        assert_eq!(f.finish().map(|r| r.map(<[u8]>::to_vec)), Some(Ok(b"last".to_vec())));
+        assert_eq!(
+            f.finish().map(|r| r.map(<[u8]>::to_vec)),
+            Some(Ok(b"last".to_vec()))
+        );
     }
 }

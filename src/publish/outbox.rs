@@ -32,7 +32,10 @@ impl MissedReason {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Next<M> {
     /// Tell the client it missed `count` messages (before the messages that follow).
-    Missed { count: u64, reason: MissedReason },
+    Missed {
+        count: u64,
+        reason: MissedReason,
+    },
     Message(M),
 }
 
@@ -164,10 +167,7 @@ mod tests {
         let mut o = Outbox::new(8);
         assert_eq!(o.push("a", 1, now), Pushed::Queued);
         assert_eq!(o.push("b", 2, now), Pushed::Queued);
-        assert_eq!(
-            drain(&mut o, now),
-            vec![Next::Message(1), Next::Message(2)]
-        );
+        assert_eq!(drain(&mut o, now), vec![Next::Message(1), Next::Message(2)]);
         assert!(o.is_empty());
     }
 
@@ -232,7 +232,10 @@ mod tests {
         let t0 = Instant::now();
         let bound = Duration::from_secs(5);
         let mut o = Outbox::new(8);
-        assert!(!o.is_stalled(t0 + bound * 10, bound), "empty is never stalled");
+        assert!(
+            !o.is_stalled(t0 + bound * 10, bound),
+            "empty is never stalled"
+        );
         o.push("a", 1, t0);
         o.push("b", 1, t0);
         assert!(!o.is_stalled(t0 + bound, bound));

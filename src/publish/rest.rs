@@ -140,7 +140,10 @@ pub async fn vessel_track(
         .vessels
         .get(&emitter)
         .ok_or(ApiError::NotFound { what: "vessel" })?;
-    let track = v.track.as_ref().ok_or(ApiError::NotFound { what: "track" })?;
+    let track = v
+        .track
+        .as_ref()
+        .ok_or(ApiError::NotFound { what: "track" })?;
     Ok(match format {
         Format::GeoJson => geojson(state.views.track_geojson(&emitter, track)),
         Format::Json => Json(json!({

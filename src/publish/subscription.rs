@@ -20,10 +20,11 @@ impl BBox {
         let [min_lon_deg, min_lat_deg, max_lon_deg, max_lat_deg] = v;
         let lon_ok = |x: f64| (-180.0..=180.0).contains(&x);
         let lat_ok = |x: f64| (-90.0..=90.0).contains(&x);
-        if !(lon_ok(min_lon_deg) && lon_ok(max_lon_deg))
-            || !(lat_ok(min_lat_deg) && lat_ok(max_lat_deg))
-            || min_lat_deg > max_lat_deg
-        {
+        let in_range = lon_ok(min_lon_deg)
+            && lon_ok(max_lon_deg)
+            && lat_ok(min_lat_deg)
+            && lat_ok(max_lat_deg);
+        if !in_range || min_lat_deg > max_lat_deg {
             return Err(FilterError::BadBBox);
         }
         Ok(Self {
@@ -124,7 +125,9 @@ impl Filter {
     /// without a position, such as tombstones).
     #[must_use]
     pub fn matches_emitter(&self, emitter: &str) -> bool {
-        self.emitters.as_ref().is_none_or(|set| set.contains(emitter))
+        self.emitters
+            .as_ref()
+            .is_none_or(|set| set.contains(emitter))
     }
 
     /// Whether a message about `emitter`, last known at `position` (lat, lon

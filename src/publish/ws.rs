@@ -182,9 +182,15 @@ async fn client(socket: WebSocket, mut filter: Filter, state: &AppState) -> &'st
     };
     drop(to_writer);
     // The writer ends once it has sent what it was given (or its socket failed);
-    // a client that does not read cannot hold the task past the stall bound.
-    if tokio::time::timeout(server.ws_max_stall, writer).await.is_err() {
-        tracing::debug!("stream writer did not finish; abandoned");
+    // a client that does not read cannot hold it past the stall bound: it is then
+    // aborted, which drops the connection.
+    let mut writer = writer;
+    if tokio::time::timeout(server.ws_max_stall, &mut writer)
+        .await
+        .is_err()
+    {
+        writer.abort();
+        tracing::debug!("stream writer stuck on a client that does not read; aborted");
     }
     end
 }
@@ -205,8 +211,8 @@ fn close(to_writer: &mpsc::Sender<Message>, code: u16, reason: &'static str) {
         code,
         reason: Utf8Bytes::from_static(reason),
     };
-    // When the writer's queue is full the client is not reading; it is dropped
-    // without a close frame.
+    // When the writer's queue is full the client is not reading, so a close frame
+    // could not reach it either; the connection is then just dropped.
     let _ = to_writer.try_send(Message::Close(Some(frame)));
 }
 
