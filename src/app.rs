@@ -23,10 +23,10 @@ use tokio_util::task::TaskTracker;
 
 use crate::config::Config;
 use crate::engine::{Engine, Snapshot, Step};
-use crate::ingest::{self, IngestHit, Transport};
+use crate::ingest::{self, HitSender, IngestHit, Transport};
 use crate::metrics::{Metrics, TransportCounters};
 use crate::publish::dto::Views;
-use crate::publish::{self, AppState, EventKind, StreamEvent};
+use crate::publish::{self, AppState, EventKind, Snapshots, StreamEvent};
 
 /// Hits the engine takes from its queue at a time.
 const ENGINE_BATCH: usize = 512;
@@ -167,8 +167,10 @@ impl App {
         let tasks = TaskTracker::new();
         let clock = Clock::new();
         let views = Views::new(config.clone());
-        let (hit_tx, hit_rx) = mpsc::channel(config.server.hit_queue_capacity);
-        let (snapshot_tx, snapshot_rx) = watch::channel(Arc::new(Snapshot::default()));
+        let (hit_tx, hit_rxs) = HitSender::channels(
+            config.server.engine_shards,
+            config.server.hit_queue_capacity,
+        );
 
         tasks.spawn(ingest::udp::run(
             self.udp,
@@ -185,22 +187,37 @@ impl App {
             shutdown.clone(),
             tasks.clone(),
         ));
-        let driver = EngineDriver {
-            engine: Engine::new(config.clone()),
-            views: views.clone(),
-            events: self.events.clone(),
-            snapshots: snapshot_tx,
-            counters: Transport::ALL.map(|t| metrics.transport(t)),
-            labels: LabelCaches::default(),
-            metrics: metrics.clone(),
-            clock,
-        };
-        tasks.spawn(driver.run(hit_rx));
+        let mut snapshot_rxs = Vec::with_capacity(hit_rxs.len());
+        for hit_rx in hit_rxs {
+            let (snapshot_tx, snapshot_rx) = watch::channel(Arc::new(Snapshot::default()));
+            snapshot_rxs.push(snapshot_rx);
+            let driver = EngineDriver {
+                engine: Engine::new(config.clone()),
+                views: views.clone(),
+                events: self.events.clone(),
+                snapshots: snapshot_tx,
+                counters: Transport::ALL.map(|t| metrics.transport(t)),
+                labels: LabelCaches::default(),
+                metrics: metrics.clone(),
+                clock,
+                active_reported: 0,
+            };
+            tasks.spawn(driver.run(hit_rx));
+        }
+        let snapshots = Snapshots::new(snapshot_rxs);
+        tasks.spawn(report_status(
+            snapshots.clone(),
+            hit_tx.clone(),
+            self.events.clone(),
+            metrics.clone(),
+            config.server.snapshot_interval,
+            shutdown.clone(),
+        ));
 
         let state = AppState {
             views,
             metrics: metrics.clone(),
-            snapshot: snapshot_rx,
+            snapshots,
             events: self.events,
             hits: hit_tx,
             shutdown: shutdown.clone(),
@@ -243,6 +260,38 @@ impl App {
             tracing::info!("stopped");
         }
         Ok(())
+    }
+}
+
+/// Sets the gauges that span every shard (sensors online, queue depths) every
+/// `interval`, until `shutdown`.
+async fn report_status(
+    snapshots: Snapshots,
+    hits: HitSender,
+    events: broadcast::Sender<Arc<StreamEvent>>,
+    metrics: Metrics,
+    interval: Duration,
+    shutdown: CancellationToken,
+) {
+    let mut tick = tokio::time::interval(interval);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let depth = |queue: &str| metrics.queue_depth.with_label_values(&[queue]);
+    let (hits_depth, ws_depth) = (depth("hits"), depth("ws_broadcast"));
+    loop {
+        tokio::select! {
+            () = shutdown.cancelled() => return,
+            _ = tick.tick() => {}
+        }
+        let online = snapshots
+            .latest()
+            .sensors
+            .iter()
+            .filter(|s| s.online)
+            .count();
+        let gauge = |n: usize| i64::try_from(n).unwrap_or(i64::MAX);
+        metrics.sensors_online.set(gauge(online));
+        hits_depth.set(gauge(hits.queued()));
+        ws_depth.set(gauge(events.len()));
     }
 }
 
@@ -303,6 +352,8 @@ struct EngineDriver {
     labels: LabelCaches,
     metrics: Metrics,
     clock: Clock,
+    /// This shard's share of `vessels_active`, as last added to the gauge.
+    active_reported: i64,
 }
 
 impl EngineDriver {
@@ -326,11 +377,11 @@ impl EngineDriver {
                         self.handle(hit, wall_ns);
                     }
                 }
-                _ = snapshot_tick.tick() => self.publish_snapshot(hits.len()),
+                _ = snapshot_tick.tick() => self.publish_snapshot(),
                 _ = expire_tick.tick() => self.expire(),
             }
         }
-        self.publish_snapshot(0);
+        self.publish_snapshot();
         tracing::debug!("engine stopped: queue drained");
     }
 
@@ -440,22 +491,13 @@ impl EngineDriver {
         let _ = self.events.send(Arc::new(event));
     }
 
-    fn publish_snapshot(&mut self, queued: usize) {
-        let now_ns = self.clock.now_ns();
-        let snapshot = self.engine.snapshot(now_ns);
+    fn publish_snapshot(&mut self) {
+        let snapshot = self.engine.snapshot(self.clock.now_ns());
+        let active = i64::try_from(self.engine.active_vessels()).unwrap_or(i64::MAX);
         self.metrics
             .vessels_active
-            .set(i64::try_from(self.engine.active_vessels()).unwrap_or(i64::MAX));
-        self.metrics
-            .sensors_online
-            .set(i64::try_from(self.engine.sensors_online(now_ns)).unwrap_or(i64::MAX));
-        let depth = &self.metrics.queue_depth;
-        depth
-            .with_label_values(&["hits"])
-            .set(i64::try_from(queued).unwrap_or(i64::MAX));
-        depth
-            .with_label_values(&["ws_broadcast"])
-            .set(i64::try_from(self.events.len()).unwrap_or(i64::MAX));
+            .add(active - self.active_reported);
+        self.active_reported = active;
         self.snapshots.send_replace(Arc::new(snapshot));
     }
 

@@ -580,6 +580,7 @@ pub struct RawServer {
     pub http_addr: std::net::SocketAddr,
     pub metrics_addr: std::net::SocketAddr,
     pub hit_queue_capacity: usize,
+    pub engine_shards: usize,
     pub udp_recv_buffer_bytes: usize,
     pub tcp_max_connections: usize,
     pub tcp_idle_timeout_s: f64,
@@ -604,6 +605,7 @@ impl Default for RawServer {
             http_addr: loopback(8080),
             metrics_addr: loopback(9100),
             hit_queue_capacity: 65_536,
+            engine_shards: 2,
             udp_recv_buffer_bytes: 4 << 20,
             tcp_max_connections: 256,
             tcp_idle_timeout_s: 300.0,
@@ -655,8 +657,11 @@ pub struct ServerConfig {
     pub tcp_addr: std::net::SocketAddr,
     pub http_addr: std::net::SocketAddr,
     pub metrics_addr: std::net::SocketAddr,
-    /// Hits waiting for the pipeline task, at most.
+    /// Hits waiting for the engine tasks, at most (shared equally among them).
     pub hit_queue_capacity: usize,
+    /// Engine tasks; emitters are divided among them by a hash of their id, and
+    /// each task alone owns its emitters' pipeline and tracks.
+    pub engine_shards: usize,
     /// Requested kernel receive buffer of the UDP socket (the kernel may cap it).
     pub udp_recv_buffer_bytes: usize,
     pub tcp_max_connections: usize,
@@ -710,6 +715,16 @@ impl ServerConfig {
             http_addr: raw.http_addr,
             metrics_addr: raw.metrics_addr,
             hit_queue_capacity: at_least_one("server.hit_queue_capacity", raw.hit_queue_capacity)?,
+            engine_shards: match raw.engine_shards {
+                1..=64 => raw.engine_shards,
+                n => {
+                    return Err(ConfigError::OutOfRange {
+                        key: "server.engine_shards",
+                        requirement: "between 1 and 64",
+                        value: n as f64,
+                    })
+                }
+            },
             udp_recv_buffer_bytes: raw.udp_recv_buffer_bytes,
             tcp_max_connections: at_least_one(
                 "server.tcp_max_connections",
@@ -892,5 +907,56 @@ mod daemon_config_tests {
         let text = format!("{EMBEDDED_DEFAULT}\n[server]\nhit_queue_capacity = 0\n");
         let err = Config::from_toml(&text).expect_err("invalid");
         assert!(err.to_string().contains("hit_queue_capacity"), "{err}");
+    }
+}
+
+#[cfg(test)]
+mod shipped_config_tests {
+    use super::*;
+
+    /// Field names from a struct's `Debug` text (`Name { a: 1, b: 2 }`; our values
+    /// hold no ", ").
+    fn field_names(debug: &str) -> Vec<String> {
+        let inner = debug
+            .split_once('{')
+            .and_then(|(_, rest)| rest.rsplit_once('}'))
+            .map_or("", |(inner, _)| inner);
+        inner
+            .split(", ")
+            .filter_map(|f| f.split_once(':').map(|(name, _)| name.trim().to_owned()))
+            .collect()
+    }
+
+    fn check_every_key(table: &toml::Table, section: &str, defaults_debug: &str) {
+        let written = table[section].as_table().expect("a table");
+        let names = field_names(defaults_debug);
+        assert!(names.len() > 5, "{names:?}");
+        for name in names {
+            assert!(
+                written.contains_key(&name),
+                "config/beamfix.toml [{section}] lacks {name}"
+            );
+        }
+    }
+
+    const SHIPPED: &str = include_str!("../config/beamfix.toml");
+
+    #[test]
+    fn the_shipped_config_is_valid_and_names_every_daemon_key() {
+        let c = Config::from_toml(SHIPPED).expect("config/beamfix.toml is valid");
+        assert_eq!(c.network.len(), 6);
+        assert_eq!(c.server.hit_queue_capacity, 65_536);
+        let table: toml::Table = toml::from_str(SHIPPED).expect("TOML");
+        // The file is the reference: it spells out every daemon key, with the
+        // built-in default as its value.
+        check_every_key(&table, "server", &format!("{:?}", RawServer::default()));
+        check_every_key(&table, "tracking", &format!("{:?}", RawTracking::default()));
+        let server: RawServer = table["server"].clone().try_into().expect("[server]");
+        assert_eq!(format!("{server:?}"), format!("{:?}", RawServer::default()));
+        let tracking: RawTracking = table["tracking"].clone().try_into().expect("[tracking]");
+        assert_eq!(
+            format!("{tracking:?}"),
+            format!("{:?}", RawTracking::default())
+        );
     }
 }

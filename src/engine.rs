@@ -14,7 +14,7 @@ use crate::model::{EmitterId, Hit};
 use crate::pipeline::{Fix, NoFix, Output, Pipeline};
 use crate::sensor_status::{SensorStatus, SensorView};
 use crate::sweep::{Pending, Rejection};
-use crate::tracker::{Estimate, HistoryPoint, Measurement, Tracker, UpdateKind, VesselTrack};
+use crate::tracker::{Estimate, History, Measurement, Tracker, UpdateKind, VesselTrack};
 
 /// Rejection label of a hit stamped too far ahead of the wall clock.
 pub const REASON_AHEAD_OF_CLOCK: &str = "ahead_of_clock";
@@ -65,7 +65,8 @@ pub struct TrackSnapshot {
     /// Process time of its last update, ns.
     pub updated_at_ns: i64,
     pub updates: u64,
-    pub history: Vec<HistoryPoint>,
+    /// Shares its sealed chunks with the live track: cheap to take.
+    pub history: History,
 }
 
 impl TrackSnapshot {
@@ -74,7 +75,7 @@ impl TrackSnapshot {
             estimate: track.estimate,
             updated_at_ns: track.updated_at_ns,
             updates: track.updates,
-            history: track.history.iter().copied().collect(),
+            history: track.history.clone(),
         }
     }
 }
@@ -87,6 +88,43 @@ pub struct Snapshot {
     pub taken_at_ns: i64,
     pub vessels: Arc<BTreeMap<String, Arc<VesselSnapshot>>>,
     pub sensors: Vec<SensorView>,
+}
+
+/// One view of the snapshots of every engine shard: their vessels are disjoint
+/// (each emitter belongs to one shard) and their sensor counts add up.
+#[must_use]
+pub fn merge(parts: &[Arc<Snapshot>]) -> Arc<Snapshot> {
+    match parts {
+        [] => Arc::default(),
+        [one] => one.clone(),
+        [first, rest @ ..] => {
+            let mut vessels = BTreeMap::clone(&first.vessels);
+            let mut sensors = first.sensors.clone();
+            let mut taken_at_ns = first.taken_at_ns;
+            for part in rest {
+                taken_at_ns = taken_at_ns.min(part.taken_at_ns);
+                for (k, v) in part.vessels.iter() {
+                    vessels.insert(k.clone(), v.clone());
+                }
+                for (s, p) in sensors.iter_mut().zip(&part.sensors) {
+                    s.hits_total += p.hits_total;
+                    s.rate_hz += p.rate_hz;
+                    s.online |= p.online;
+                    s.last_received_age_ns = match (s.last_received_age_ns, p.last_received_age_ns)
+                    {
+                        (Some(a), Some(b)) => Some(a.min(b)),
+                        (a, b) => a.or(b),
+                    };
+                    s.last_hit_t_ns = s.last_hit_t_ns.max(p.last_hit_t_ns);
+                }
+            }
+            Arc::new(Snapshot {
+                taken_at_ns,
+                vessels: Arc::new(vessels),
+                sensors,
+            })
+        }
+    }
 }
 
 /// The pipeline, tracker and sensor status of one daemon.
@@ -305,6 +343,34 @@ mod tests {
             }
         }
         assert!(fixes_after > 100, "{fixes_after} fixes after the bad hit");
+    }
+
+    #[test]
+    fn shards_merge_into_one_view() {
+        let (config, hits) = rhine();
+        let mut whole = Engine::new(config.clone());
+        let mut shards = [Engine::new(config.clone()), Engine::new(config)];
+        for h in &hits {
+            whole.push(h, 0, i64::MAX);
+            let k = crate::ingest::shard_of(h.emitter.as_str(), 2);
+            shards[k].push(h, 0, i64::MAX);
+        }
+        let parts = [
+            Arc::new(shards[0].snapshot(0)),
+            Arc::new(shards[1].snapshot(0)),
+        ];
+        assert!(
+            parts.iter().all(|p| !p.vessels.is_empty()),
+            "both shards used"
+        );
+        let merged = merge(&parts);
+        let single = whole.snapshot(0);
+        assert_eq!(merged.vessels.len(), single.vessels.len());
+        for (k, v) in single.vessels.iter() {
+            assert_eq!(merged.vessels[k].fixes, v.fixes, "{k}");
+        }
+        let hits_of = |s: &Snapshot| s.sensors.iter().map(|x| x.hits_total).collect::<Vec<_>>();
+        assert_eq!(hits_of(&merged), hits_of(&single));
     }
 
     #[test]

@@ -1,17 +1,560 @@
-//! Loopback benchmarks (placeholder until the harness lands).
+//! The loopback benchmarks behind `beamfix bench ingest|latency|memory`: a
+//! synthetic fleet on the Rhine network, simulated, pre-encoded into datagrams,
+//! and sent by a paced sender thread to a daemon running in the same process on
+//! 127.0.0.1 (every port 0). They measure and print; nothing here asserts a time.
+//!
+//! - `ingest`: hits/s offered over UDP; hits received, processed and dropped
+//!   inside the daemon (by reason) and in the kernel (the socket's drop counter).
+//! - `latency`: from the send of the datagram holding the hit that completed a
+//!   window to the arrival of its fix on a WebSocket client (p50 .. max).
+//! - `memory`: resident memory growth per tracked vessel, by driving the daemon's
+//!   engine directly with two fleet sizes and taking the slope.
 
-#[derive(Debug, clap::Args)]
-pub struct IngestArgs {}
-#[derive(Debug, clap::Args)]
-pub struct LatencyArgs {}
-#[derive(Debug, clap::Args)]
-pub struct MemoryArgs {}
-pub fn ingest(_: &IngestArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not yet")
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::app::{wall_clock_ns, App};
+use crate::config::{Config, Method, EMBEDDED_DEFAULT};
+use crate::model::Hit;
+use crate::records::HitRecord;
+use crate::sim::{RawSimulation, RawVessel, Scenario};
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct FleetArgs {
+    /// Vessels in the synthetic fleet.
+    #[arg(long, default_value_t = 2000)]
+    pub vessels: usize,
+    /// Estimator (`wls`, the default of the service, or `paper`).
+    #[arg(long, default_value = "wls")]
+    pub method: Method,
+    /// Seed of the fleet and its simulation.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
-pub fn latency(_: &LatencyArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not yet")
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct IngestArgs {
+    /// Hits per second offered over UDP.
+    #[arg(long, default_value_t = 200_000)]
+    pub rate: u64,
+    /// Seconds of sending.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration_s: f64,
+    #[command(flatten)]
+    pub fleet: FleetArgs,
 }
-pub fn memory(_: &MemoryArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not yet")
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct LatencyArgs {
+    /// Hits per second offered over UDP.
+    #[arg(long, default_value_t = 20_000)]
+    pub rate: u64,
+    /// Seconds of sending.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration_s: f64,
+    #[command(flatten)]
+    pub fleet: FleetArgs,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct MemoryArgs {
+    /// The larger fleet; the smaller is a quarter of it.
+    #[arg(long, default_value_t = 4000)]
+    pub vessels: usize,
+    /// Seconds of simulated traffic per vessel (enough to fill the track history).
+    #[arg(long, default_value_t = 700.0)]
+    pub duration_s: f64,
+}
+
+/// Beam hits per vessel per second of the synthetic fleet, about: six sensors,
+/// rotation periods around 2.5 s.
+const HITS_PER_VESSEL_S: f64 = 2.4;
+
+/// A synthetic fleet on the Rhine network: under way on rectangular loops in the
+/// reach, or (one in five) at anchor, periods 2 to 3 s.
+pub fn fleet(vessels: usize, duration_s: f64, seed: u64) -> Result<Scenario> {
+    let config = Config::embedded_default()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let raw: Vec<RawVessel> = (0..vessels)
+        .map(|i| {
+            let lat0 = rng.random_range(49.2130..49.2220);
+            let lon0 = rng.random_range(8.3825..8.3850);
+            let dlat = rng.random_range(0.0030..0.0050);
+            let dlon = rng.random_range(0.0020..0.0030);
+            let anchored = i % 5 == 4;
+            RawVessel {
+                emitter: format!("E-B{i:06}"),
+                name: String::new(),
+                period_s: rng.random_range(2.0..3.0),
+                period_jitter_s: 0.0,
+                waypoints: if anchored {
+                    vec![[lat0, lon0]]
+                } else {
+                    vec![
+                        [lat0, lon0],
+                        [lat0 + dlat, lon0],
+                        [lat0 + dlat, lon0 + dlon],
+                        [lat0, lon0 + dlon],
+                    ]
+                },
+                speed_mps: rng.random_range(1.0..4.0),
+                turn_rate_deg_s: 6.0,
+                looped: true,
+                start_offset_s: rng.random_range(0.0..300.0),
+                heading_deg: rng.random_range(0.0..360.0),
+            }
+        })
+        .collect();
+    let simulation = RawSimulation {
+        start_ns: 1_700_000_000_000_000_000,
+        duration_s,
+        seed,
+        timing_sigma_s: None,
+        propagation_delay: true,
+        missed_detection_prob: 0.02,
+        spurious_rate_hz: 0.0,
+        clock_offsets_s: HashMap::new(),
+    };
+    Scenario::build(config, simulation, &raw).context("synthetic fleet")
+}
+
+/// One pre-encoded datagram and when it is due, from the start of sending.
+#[derive(Debug, Clone)]
+pub struct Datagram {
+    pub due: Duration,
+    pub bytes: Vec<u8>,
+    /// Hits inside.
+    pub hits: u32,
+}
+
+/// Packs time-sorted hits into datagrams of at most `max_bytes`, each due when
+/// its first hit is (at `speed` times real time).
+pub fn pack(hits: &[Hit], config: &Config, speed: f64, max_bytes: usize) -> Result<Vec<Datagram>> {
+    let first = hits.first().map_or(0, |h| h.t_ns);
+    let mut out: Vec<Datagram> = Vec::new();
+    let mut line = Vec::with_capacity(128);
+    for h in hits {
+        line.clear();
+        serde_json::to_writer(&mut line, &HitRecord::new(h, &config.network))?;
+        line.push(b'\n');
+        let due = crate::feed::due_offset(first, h.t_ns, speed);
+        match out.last_mut() {
+            Some(d) if d.bytes.len() + line.len() <= max_bytes => {
+                d.bytes.extend_from_slice(&line);
+                d.hits += 1;
+            }
+            _ => out.push(Datagram {
+                due,
+                bytes: line.clone(),
+                hits: 1,
+            }),
+        }
+    }
+    Ok(out)
+}
+
+/// The value at quantile `q` (0..=1) of sorted values (nearest rank).
+#[must_use]
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = (q * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// Drops counted by the kernel on the UDP socket bound to `port` (the last column
+/// of `/proc/net/udp`), if it can be read.
+#[must_use]
+pub fn kernel_udp_drops(port: u16) -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/net/udp").ok()?;
+    let port_hex = format!(":{port:04X}");
+    text.lines().skip(1).find_map(|l| {
+        let fields: Vec<&str> = l.split_whitespace().collect();
+        let local = fields.get(1)?;
+        if local.ends_with(&port_hex) {
+            fields.last()?.parse().ok()
+        } else {
+            None
+        }
+    })
+}
+
+/// Resident set size of this process, bytes (`VmRSS` of `/proc/self/status`).
+#[must_use]
+pub fn rss_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = text.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// The machine, for the record.
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_owned())
+        })
+        .unwrap_or_else(|| "unknown".into());
+    let cores = std::thread::available_parallelism().map_or(0, std::num::NonZero::get);
+    format!("{cores} cores, {cpu}")
+}
+
+/// Traffic for `rate` hits/s over `duration_s` from `args`' fleet, shifted so no
+/// hit is from the future, packed into datagrams.
+fn traffic(
+    rate: u64,
+    duration_s: f64,
+    args: &FleetArgs,
+) -> Result<(Config, Vec<Hit>, Vec<Datagram>, f64)> {
+    anyhow::ensure!(
+        rate > 0 && duration_s > 0.0,
+        "rate and duration must be positive"
+    );
+    let wanted = rate as f64 * duration_s;
+    let data_s = (wanted / (args.vessels.max(1) as f64 * HITS_PER_VESSEL_S)).max(30.0);
+    eprintln!(
+        "simulating {} vessels for {data_s:.0} s of data ({wanted:.0} hits wanted)",
+        args.vessels
+    );
+    let scenario = fleet(args.vessels, data_s, args.seed)?;
+    let mut hits = scenario.run().hits;
+    // Send exactly `rate` hits per second: the data time runs `speed` times faster
+    // than the wall clock.
+    let span_s = match (hits.first(), hits.last()) {
+        (Some(a), Some(b)) => (b.t_ns - a.t_ns) as f64 / 1e9,
+        _ => anyhow::bail!("the fleet made no hits"),
+    };
+    let speed = (hits.len() as f64 / rate as f64 / span_s).recip();
+    hits.truncate(wanted as usize);
+    crate::feed::shift_for_replay(&mut hits, wall_clock_ns() + 500_000_000, speed);
+    let mut config = scenario.config.clone();
+    config.solver.method = args.method;
+    let datagrams = pack(&hits, &config, speed, crate::feed::MAX_DATAGRAM_BYTES)?;
+    Ok((config, hits, datagrams, speed))
+}
+
+/// Sends datagrams on their schedule from a thread, recording each one's send
+/// instant (ns after `epoch`). Returns when all are sent.
+fn send_thread(
+    target: SocketAddr,
+    datagrams: Arc<Vec<Datagram>>,
+    sent_at_ns: Arc<Vec<AtomicU64>>,
+    epoch: Instant,
+) -> std::thread::JoinHandle<Result<Duration>> {
+    std::thread::spawn(move || {
+        let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
+        let start = Instant::now();
+        for (i, d) in datagrams.iter().enumerate() {
+            let due = start + d.due;
+            let now = Instant::now();
+            if due > now + Duration::from_micros(200) {
+                std::thread::sleep(due - now);
+            }
+            socket.send_to(&d.bytes, target)?;
+            let t = u64::try_from(epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
+            sent_at_ns[i].store(t, Ordering::Relaxed);
+        }
+        Ok(start.elapsed())
+    })
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    crate::cli::runtime()
+}
+
+fn loopback(mut config: Config) -> Config {
+    let any = SocketAddr::from(([127, 0, 0, 1], 0));
+    config.server.udp_addr = any;
+    config.server.tcp_addr = any;
+    config.server.http_addr = any;
+    config.server.metrics_addr = any;
+    config
+}
+
+fn today() -> String {
+    // Days since the epoch to a civil date (Howard Hinnant's algorithm).
+    let days = wall_clock_ns().div_euclid(86_400_000_000_000);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// `beamfix bench ingest`.
+pub fn ingest(args: &IngestArgs) -> Result<()> {
+    let (config, hits, datagrams, speed) = traffic(args.rate, args.duration_s, &args.fleet)?;
+    let n_hits = hits.len() as u64;
+    drop(hits);
+    let rt = runtime()?;
+    rt.block_on(async {
+        let app = App::bind(loopback(config)).await?;
+        let addrs = app.addrs();
+        let metrics = app.metrics();
+        let shutdown = tokio_util::sync::CancellationToken::new();
+        let daemon = tokio::spawn(app.run(shutdown.clone()));
+        let kernel_before = kernel_udp_drops(addrs.udp.port()).unwrap_or(0);
+        let datagrams = Arc::new(datagrams);
+        let stamps = Arc::new((0..datagrams.len()).map(|_| AtomicU64::new(0)).collect());
+        let epoch = Instant::now();
+        let sender = send_thread(addrs.udp, datagrams.clone(), stamps, epoch);
+        let udp = metrics.transport(crate::ingest::Transport::Udp);
+        // Wait for the sender, then for the engine to drain (processed stops
+        // moving or catches up with received).
+        while !sender.is_finished() {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let send_elapsed = sender
+            .join()
+            .map_err(|_| anyhow::anyhow!("sender thread panicked"))??;
+        let mut last = (udp.processed.get(), Instant::now());
+        loop {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            let p = udp.processed.get();
+            if p >= udp.received.get() - udp.queue_full.get() && p == last.0 {
+                break;
+            }
+            if p != last.0 {
+                last = (p, Instant::now());
+            } else if last.1.elapsed() > Duration::from_secs(5) {
+                break;
+            }
+        }
+        let drain_elapsed = epoch.elapsed();
+        let kernel_after = kernel_udp_drops(addrs.udp.port()).unwrap_or(0);
+        let received = udp.received.get();
+        let processed = udp.processed.get();
+        let queue_full = udp.queue_full.get();
+        let fixes: u64 = [Method::Wls, Method::Paper]
+            .iter()
+            .map(|m| metrics.fixes.with_label_values(&[m.as_str()]).get())
+            .sum();
+        let solve_mean_us = metrics.solve_seconds.get_sample_sum()
+            / metrics.solve_seconds.get_sample_count().max(1) as f64
+            * 1e6;
+        shutdown.cancel();
+        daemon.await.context("daemon task")??;
+        println!("beamfix bench ingest — {} — {}", today(), machine());
+        println!(
+            "fleet: {} vessels, method {}, data speed x{speed:.1}",
+            args.fleet.vessels,
+            args.fleet.method.as_str()
+        );
+        println!(
+            "offered: {n_hits} hits in {} datagrams over {:.2} s = {:.0} hits/s",
+            datagrams.len(),
+            send_elapsed.as_secs_f64(),
+            n_hits as f64 / send_elapsed.as_secs_f64()
+        );
+        println!(
+            "daemon:  received {received}, processed {processed}, dropped queue_full {queue_full}, \
+             lost inside the daemon {}",
+            received.saturating_sub(processed)
+        );
+        println!(
+            "kernel:  {} datagrams dropped at the socket (≈{} hits); not received {}",
+            kernel_after.saturating_sub(kernel_before),
+            n_hits.saturating_sub(received),
+            n_hits.saturating_sub(received)
+        );
+        println!(
+            "engine:  {processed} hits in {:.2} s = {:.0} hits/s sustained; {fixes} fixes; \
+             mean grouping+solve {solve_mean_us:.1} us per window",
+            drain_elapsed.as_secs_f64(),
+            processed as f64 / drain_elapsed.as_secs_f64()
+        );
+        Ok(())
+    })
+}
+
+/// `beamfix bench latency`.
+pub fn latency(args: &LatencyArgs) -> Result<()> {
+    use futures_util::StreamExt;
+    let (config, hits, datagrams, speed) = traffic(args.rate, args.duration_s, &args.fleet)?;
+    // Which datagram carried each hit, by (emitter, t_ns).
+    let mut carrier: HashMap<(String, i64), usize> = HashMap::with_capacity(hits.len());
+    let mut k = 0;
+    let mut left = datagrams.first().map_or(0, |d| d.hits);
+    for h in &hits {
+        while left == 0 {
+            k += 1;
+            left = datagrams.get(k).map_or(u32::MAX, |d| d.hits);
+        }
+        carrier.insert((h.emitter.as_str().to_owned(), h.t_ns), k);
+        left -= 1;
+    }
+    let n_hits = hits.len();
+    drop(hits);
+    let rt = runtime()?;
+    rt.block_on(async {
+        let app = App::bind(loopback(config)).await?;
+        let addrs = app.addrs();
+        let metrics = app.metrics();
+        let shutdown = tokio_util::sync::CancellationToken::new();
+        let daemon = tokio::spawn(app.run(shutdown.clone()));
+        let url = format!("ws://{}/api/v1/stream", addrs.http);
+        let (mut ws, _) = tokio_tungstenite::connect_async(url).await?;
+        let epoch = Instant::now();
+        // The client records each fix's arrival; latencies are computed after.
+        let client = tokio::spawn(async move {
+            let mut arrivals: Vec<(String, i64, u64)> = Vec::new();
+            while let Some(Ok(msg)) = ws.next().await {
+                let tokio_tungstenite::tungstenite::Message::Text(text) = msg else {
+                    continue;
+                };
+                let at = u64::try_from(epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
+                let Ok(v) = serde_json::from_str::<serde_json::Value>(text.as_str()) else {
+                    continue;
+                };
+                if v["type"] == "fix" {
+                    if let (Some(e), Some(t)) = (v["emitter"].as_str(), v["last_hit_t_ns"].as_i64()) {
+                        arrivals.push((e.to_owned(), t, at));
+                    }
+                } else if v["type"] == "missed" {
+                    tracing::warn!(%v, "the benchmark client missed messages");
+                }
+            }
+            arrivals
+        });
+        let datagrams = Arc::new(datagrams);
+        let stamps: Arc<Vec<AtomicU64>> =
+            Arc::new((0..datagrams.len()).map(|_| AtomicU64::new(0)).collect());
+        let sender = send_thread(addrs.udp, datagrams.clone(), stamps.clone(), epoch);
+        while !sender.is_finished() {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let send_elapsed = sender
+            .join()
+            .map_err(|_| anyhow::anyhow!("sender thread panicked"))??;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let publish = &metrics.hit_to_publish_seconds;
+        let publish_mean_us = publish.get_sample_sum() / publish.get_sample_count().max(1) as f64 * 1e6;
+        shutdown.cancel();
+        daemon.await.context("daemon task")??;
+        let arrivals = client.await.context("client task")?;
+        let mut latencies_ms: Vec<f64> = arrivals
+            .iter()
+            .filter_map(|(e, t, at)| {
+                let k = *carrier.get(&(e.clone(), *t))?;
+                let sent = stamps[k].load(Ordering::Relaxed);
+                (sent > 0).then(|| at.saturating_sub(sent) as f64 / 1e6)
+            })
+            .collect();
+        latencies_ms.sort_by(f64::total_cmp);
+        println!("beamfix bench latency — {} — {}", today(), machine());
+        println!(
+            "fleet: {} vessels, method {}, data speed x{speed:.1}",
+            args.fleet.vessels,
+            args.fleet.method.as_str()
+        );
+        println!(
+            "offered: {n_hits} hits over {:.2} s = {:.0} hits/s over UDP; one WebSocket client",
+            send_elapsed.as_secs_f64(),
+            n_hits as f64 / send_elapsed.as_secs_f64()
+        );
+        println!(
+            "hit-to-WebSocket latency over {} fixes (ms): p50 {:.3}  p90 {:.3}  p99 {:.3}  p99.9 {:.3}  max {:.3}",
+            latencies_ms.len(),
+            quantile(&latencies_ms, 0.5),
+            quantile(&latencies_ms, 0.9),
+            quantile(&latencies_ms, 0.99),
+            quantile(&latencies_ms, 0.999),
+            latencies_ms.last().copied().unwrap_or(f64::NAN),
+        );
+        println!("daemon-side receive-to-publish mean: {publish_mean_us:.1} us");
+        Ok(())
+    })
+}
+
+/// `beamfix bench memory`.
+pub fn memory(args: &MemoryArgs) -> Result<()> {
+    let big = args.vessels.max(4);
+    let small = big / 4;
+    let measure = |n: usize| -> Result<(u64, usize)> {
+        let scenario = fleet(n, args.duration_s, 7)?;
+        let hits = scenario.run().hits;
+        let config = Arc::new(Config::from_toml(EMBEDDED_DEFAULT)?);
+        let before = rss_bytes().context("read VmRSS")?;
+        let mut engine = crate::engine::Engine::new(config);
+        for (i, h) in hits.iter().enumerate() {
+            engine.push(h, i as i64, i64::MAX);
+        }
+        // The daemon keeps its latest snapshot (shared with REST) as well.
+        let snapshot = engine.snapshot(hits.len() as i64);
+        let after = rss_bytes().context("read VmRSS")?;
+        let tracked = engine.active_vessels();
+        drop(snapshot);
+        drop(engine);
+        drop(hits);
+        Ok((after.saturating_sub(before), tracked))
+    };
+    let (small_bytes, small_tracked) = measure(small)?;
+    let (big_bytes, big_tracked) = measure(big)?;
+    let per_vessel = (big_bytes as f64 - small_bytes as f64)
+        / (big_tracked as f64 - small_tracked as f64).max(1.0);
+    println!("beamfix bench memory — {} — {}", today(), machine());
+    println!(
+        "{small_tracked} tracked vessels: RSS +{:.1} MiB; {big_tracked}: +{:.1} MiB",
+        small_bytes as f64 / 1048576.0,
+        big_bytes as f64 / 1048576.0
+    );
+    println!(
+        "memory per tracked vessel (slope, {} s of traffic each, full track history): {:.1} KiB",
+        args.duration_s,
+        per_vessel / 1024.0
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_small_fleet_makes_time_sorted_hits_for_every_vessel() {
+        let scenario = fleet(5, 30.0, 3).expect("fleet");
+        let hits = scenario.run().hits;
+        assert!(hits.windows(2).all(|w| w[0].t_ns <= w[1].t_ns));
+        let emitters: std::collections::HashSet<&str> =
+            hits.iter().map(|h| h.emitter.as_str()).collect();
+        assert_eq!(emitters.len(), 5);
+    }
+
+    #[test]
+    fn packing_respects_the_datagram_size_and_keeps_every_hit() {
+        let scenario = fleet(3, 20.0, 3).expect("fleet");
+        let hits = scenario.run().hits;
+        let d = pack(&hits, &scenario.config, 10.0, 400).expect("pack");
+        assert!(d.iter().all(|x| x.bytes.len() <= 400));
+        assert_eq!(d.iter().map(|x| x.hits as usize).sum::<usize>(), hits.len());
+        let lines: usize = d.iter().map(|x| crate::wire::lines(&x.bytes).count()).sum();
+        assert_eq!(lines, hits.len());
+        assert!(d.windows(2).all(|w| w[0].due <= w[1].due));
+    }
+
+    #[test]
+    fn quantiles_use_the_nearest_rank() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(quantile(&v, 0.5), 50.0);
+        assert_eq!(quantile(&v, 0.99), 99.0);
+        assert_eq!(quantile(&v, 1.0), 100.0);
+        assert!(quantile(&[], 0.5).is_nan());
+    }
 }

@@ -18,6 +18,7 @@
 //! track from the newest (the vessel did something the model did not expect).
 
 use std::collections::{HashMap, VecDeque};
+use std::sync::Arc;
 
 use nalgebra::{Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
 
@@ -181,6 +182,85 @@ pub struct HistoryPoint {
     pub cog_deg: f64,
 }
 
+/// Points per sealed chunk of a [`History`].
+const HISTORY_CHUNK: usize = 32;
+
+/// A vessel's recent history, at most `capacity` points, oldest first.
+///
+/// Stored in sealed, shared chunks plus one open chunk, so that a copy (taken for
+/// every snapshot of a changed vessel) costs a few reference counts and at most
+/// one chunk of points, not the whole history.
+#[derive(Debug, Clone, Default)]
+pub struct History {
+    sealed: VecDeque<Arc<[HistoryPoint]>>,
+    /// Points of the oldest sealed chunk already dropped.
+    skip: usize,
+    open: Vec<HistoryPoint>,
+    capacity: usize,
+}
+
+impl History {
+    #[must_use]
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            capacity,
+            ..Self::default()
+        }
+    }
+
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.sealed.iter().map(|c| c.len()).sum::<usize>() - self.skip + self.open.len()
+    }
+
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn push(&mut self, point: HistoryPoint) {
+        if self.capacity == 0 {
+            return;
+        }
+        self.open.push(point);
+        if self.open.len() == HISTORY_CHUNK {
+            let chunk: Arc<[HistoryPoint]> = std::mem::take(&mut self.open).into();
+            self.sealed.push_back(chunk);
+        }
+        while self.len() > self.capacity {
+            match self.sealed.front() {
+                Some(first) => {
+                    self.skip += 1;
+                    if self.skip == first.len() {
+                        self.sealed.pop_front();
+                        self.skip = 0;
+                    }
+                }
+                None => {
+                    self.open.remove(0);
+                }
+            }
+        }
+    }
+
+    /// The points, oldest first.
+    pub fn iter(&self) -> impl DoubleEndedIterator<Item = &HistoryPoint> + '_ {
+        let mut skip = self.skip;
+        self.sealed
+            .iter()
+            .flat_map(move |c| {
+                let s = std::mem::take(&mut skip);
+                c[s..].iter()
+            })
+            .chain(self.open.iter())
+    }
+
+    #[must_use]
+    pub fn last(&self) -> Option<&HistoryPoint> {
+        self.open.last().or_else(|| self.sealed.back()?.last())
+    }
+}
+
 /// One vessel's track.
 #[derive(Debug, Clone)]
 pub struct VesselTrack {
@@ -191,7 +271,7 @@ pub struct VesselTrack {
     pub updates: u64,
     /// Consecutive gated-out fixes.
     pub gate_failures: u32,
-    pub history: VecDeque<HistoryPoint>,
+    pub history: History,
 }
 
 impl VesselTrack {
@@ -285,7 +365,7 @@ impl Tracker {
                 track.updated_at_ns = now_ns;
                 track.updates += 1;
                 track.gate_failures = 0;
-                push_history(track, config.history_points);
+                push_history(track);
                 UpdateKind::Updated
             }
             None => {
@@ -294,7 +374,7 @@ impl Tracker {
                     let history = std::mem::take(&mut track.history);
                     *track = start(config, m, now_ns);
                     track.history = history;
-                    push_history(track, config.history_points);
+                    push_history(track);
                     UpdateKind::Restarted
                 } else {
                     UpdateKind::Gated
@@ -338,21 +418,15 @@ fn start(config: &TrackingConfig, m: &Measurement, now_ns: i64) -> VesselTrack {
         updated_at_ns: now_ns,
         updates: 1,
         gate_failures: 0,
-        history: VecDeque::new(),
+        history: History::new(config.history_points),
     };
-    push_history(&mut track, config.history_points);
+    push_history(&mut track);
     track
 }
 
-fn push_history(track: &mut VesselTrack, keep: usize) {
-    if keep == 0 {
-        return;
-    }
-    while track.history.len() >= keep {
-        track.history.pop_front();
-    }
+fn push_history(track: &mut VesselTrack) {
     let e = &track.estimate;
-    track.history.push_back(HistoryPoint {
+    track.history.push(HistoryPoint {
         t_ns: e.t_ns,
         position_m: e.position_m(),
         drms_m: e.drms_m(),
@@ -560,7 +634,48 @@ mod tests {
         }
         let track = tracker.get(&e).expect("track");
         assert_eq!(track.history.len(), 5);
-        assert_eq!(track.history.back().map(|p| p.t_ns), Some(19 * S));
+        assert_eq!(track.history.last().map(|p| p.t_ns), Some(19 * S));
+    }
+
+    #[test]
+    fn a_long_history_keeps_exactly_its_newest_points_in_order() {
+        let point = |k: i64| HistoryPoint {
+            t_ns: k,
+            position_m: Vector2::zeros(),
+            drms_m: 0.0,
+            sog_mps: 0.0,
+            cog_deg: 0.0,
+        };
+        for capacity in [1, 31, 32, 33, 100] {
+            let mut h = History::new(capacity);
+            for k in 0..250 {
+                h.push(point(k));
+                let expected: Vec<i64> = ((k + 1 - capacity as i64).max(0)..=k).collect();
+                let got: Vec<i64> = h.iter().map(|p| p.t_ns).collect();
+                assert_eq!(got, expected, "capacity {capacity} after {k}");
+                assert_eq!(h.len(), expected.len());
+            }
+        }
+        let mut none = History::new(0);
+        none.push(point(1));
+        assert!(none.is_empty());
+    }
+
+    #[test]
+    fn a_copied_history_shares_its_sealed_chunks() {
+        let mut h = History::new(256);
+        for k in 0..100 {
+            h.push(HistoryPoint {
+                t_ns: k,
+                position_m: Vector2::zeros(),
+                drms_m: 0.0,
+                sog_mps: 0.0,
+                cog_deg: 0.0,
+            });
+        }
+        let copy = h.clone();
+        assert!(Arc::ptr_eq(&h.sealed[0], &copy.sealed[0]));
+        assert_eq!(copy.iter().count(), 100);
     }
 
     #[test]

@@ -9,6 +9,7 @@ pub mod udp;
 use std::sync::Arc;
 
 use tokio::sync::mpsc;
+
 use tokio::time::Instant;
 
 use crate::config::Config;
@@ -46,8 +47,75 @@ pub struct IngestHit {
     pub received_at: Instant,
 }
 
-/// The queue into the pipeline task.
-pub type HitSender = mpsc::Sender<IngestHit>;
+/// The queues into the engine tasks: each hit goes to the shard of its emitter.
+#[derive(Debug, Clone)]
+pub struct HitSender {
+    shards: Vec<mpsc::Sender<IngestHit>>,
+}
+
+/// Why a hit was not queued.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QueueError {
+    Full,
+    Closed,
+}
+
+impl HitSender {
+    /// One bounded queue per shard, `capacity` hits in all; returns the sender and
+    /// each shard's receiver.
+    #[must_use]
+    pub fn channels(shards: usize, capacity: usize) -> (Self, Vec<mpsc::Receiver<IngestHit>>) {
+        let per_shard = (capacity / shards.max(1)).max(1);
+        let (tx, rx): (Vec<_>, Vec<_>) =
+            (0..shards.max(1)).map(|_| mpsc::channel(per_shard)).unzip();
+        (Self { shards: tx }, rx)
+    }
+
+    /// The shard of an emitter: FNV-1a of its id, so the same emitter always goes
+    /// to the same engine.
+    #[must_use]
+    pub fn shard_of(&self, emitter: &crate::model::EmitterId) -> usize {
+        shard_of(emitter.as_str(), self.shards.len())
+    }
+
+    /// Queues without waiting (UDP).
+    pub fn try_send(&self, hit: IngestHit) -> Result<(), QueueError> {
+        let k = self.shard_of(&hit.hit.emitter);
+        self.shards[k].try_send(hit).map_err(|e| match e {
+            mpsc::error::TrySendError::Full(_) => QueueError::Full,
+            mpsc::error::TrySendError::Closed(_) => QueueError::Closed,
+        })
+    }
+
+    /// Queues, waiting for room (TCP, HTTP): backpressure.
+    pub async fn send(&self, hit: IngestHit) -> Result<(), QueueError> {
+        let k = self.shard_of(&hit.hit.emitter);
+        self.shards[k]
+            .send(hit)
+            .await
+            .map_err(|_| QueueError::Closed)
+    }
+
+    /// Hits waiting, all shards.
+    #[must_use]
+    pub fn queued(&self) -> usize {
+        self.shards
+            .iter()
+            .map(|s| s.max_capacity() - s.capacity())
+            .sum()
+    }
+}
+
+/// The shard (of `n`) an emitter id belongs to.
+#[must_use]
+pub fn shard_of(emitter: &str, n: usize) -> usize {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in emitter.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    (h % n.max(1) as u64) as usize
+}
 
 /// Decodes lines of one transport, counting what it receives and rejects.
 #[derive(Debug)]
@@ -105,5 +173,23 @@ impl LineDecoder {
             max: crate::wire::MAX_LINE_BYTES,
         };
         self.reject(e.reason());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_emitter_always_maps_to_one_shard_and_shards_share_the_load() {
+        let mut counts = [0_usize; 4];
+        for i in 0..4000 {
+            let id = format!("E-{i:09}");
+            let k = shard_of(&id, 4);
+            assert_eq!(k, shard_of(&id, 4));
+            counts[k] += 1;
+        }
+        assert!(counts.iter().all(|&c| c > 800), "{counts:?}");
+        assert_eq!(shard_of("anything", 1), 0);
     }
 }

@@ -6,11 +6,10 @@
 use std::sync::Arc;
 
 use tokio::net::UdpSocket;
-use tokio::sync::mpsc::error::TrySendError;
 use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 
-use super::{HitSender, LineDecoder, Transport};
+use super::{HitSender, LineDecoder, QueueError, Transport};
 use crate::config::Config;
 use crate::metrics::{reason, Metrics};
 use crate::wire;
@@ -66,8 +65,8 @@ pub async fn run(
             };
             match hits.try_send(hit) {
                 Ok(()) => {}
-                Err(TrySendError::Full(_)) => decoder.reject(reason::QUEUE_FULL),
-                Err(TrySendError::Closed(_)) => return,
+                Err(QueueError::Full) => decoder.reject(reason::QUEUE_FULL),
+                Err(QueueError::Closed) => return,
             }
         }
     }

@@ -68,13 +68,39 @@ pub struct StreamEvent {
     pub json: Utf8Bytes,
 }
 
+/// The latest snapshot of each engine shard.
+#[derive(Debug, Clone)]
+pub struct Snapshots {
+    shards: Vec<watch::Receiver<Arc<Snapshot>>>,
+}
+
+impl Snapshots {
+    #[must_use]
+    pub fn new(shards: Vec<watch::Receiver<Arc<Snapshot>>>) -> Self {
+        Self { shards }
+    }
+
+    /// The shards' latest snapshots as one.
+    #[must_use]
+    pub fn latest(&self) -> Arc<Snapshot> {
+        let parts: Vec<Arc<Snapshot>> = self.shards.iter().map(|r| r.borrow().clone()).collect();
+        crate::engine::merge(&parts)
+    }
+
+    /// Whether every engine task still runs.
+    #[must_use]
+    pub fn engines_alive(&self) -> bool {
+        self.shards.iter().all(|r| r.has_changed().is_ok())
+    }
+}
+
 /// What every handler shares.
 #[derive(Debug, Clone)]
 pub struct AppState {
     pub views: Views,
     pub metrics: Metrics,
-    /// The engine's latest snapshot.
-    pub snapshot: watch::Receiver<Arc<Snapshot>>,
+    /// The engines' latest snapshots.
+    pub snapshots: Snapshots,
     /// The fan-out of stream messages.
     pub events: broadcast::Sender<Arc<StreamEvent>>,
     /// The queue into the engine, for `POST /api/v1/hits`.
@@ -121,4 +147,102 @@ pub fn metrics_app(metrics: Metrics) -> Router {
             }
         }),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::engine::Engine;
+    use crate::ingest::IngestHit;
+    use crate::sim::Scenario;
+    use axum::body::Body;
+    use axum::http::{Request, StatusCode};
+    use tokio::sync::mpsc;
+    use tower::ServiceExt;
+
+    /// A state whose snapshot holds a minute of Rhine traffic, and the receiving
+    /// end of its hit queue.
+    type Held = (mpsc::Receiver<IngestHit>, watch::Sender<Arc<Snapshot>>);
+
+    fn state() -> (AppState, Held, Arc<Config>) {
+        let mut scenario = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
+        scenario.simulation.duration_s = 60.0;
+        let config = Arc::new(scenario.config.clone());
+        let mut engine = Engine::new(config.clone());
+        for h in scenario.run().hits {
+            engine.push(&h, 0, i64::MAX);
+        }
+        let (snapshot_tx, snapshot) = watch::channel(Arc::new(engine.snapshot(0)));
+        let (hits, mut rx) = HitSender::channels(1, 16);
+        let rx = rx.remove(0);
+        let state = AppState {
+            views: Views::new(config.clone()),
+            metrics: Metrics::new().expect("metrics"),
+            snapshots: Snapshots::new(vec![snapshot]),
+            events: broadcast::channel(4).0,
+            hits,
+            shutdown: CancellationToken::new(),
+            ws_slots: Arc::new(Semaphore::new(1)),
+            clock: Clock::new(),
+        };
+        (state, (rx, snapshot_tx), config)
+    }
+
+    async fn call(state: AppState, request: Request<Body>) -> (StatusCode, serde_json::Value) {
+        let response = app(state).oneshot(request).await.expect("infallible");
+        let status = response.status();
+        let bytes = axum::body::to_bytes(response.into_body(), 1 << 20)
+            .await
+            .expect("body");
+        (status, serde_json::from_slice(&bytes).unwrap_or_default())
+    }
+
+    #[tokio::test]
+    async fn vessels_are_listed_from_the_snapshot_without_a_server() {
+        let (state, _held, _) = state();
+        let request = Request::get("/api/v1/vessels")
+            .body(Body::empty())
+            .expect("request");
+        let (status, body) = call(state, request).await;
+        assert_eq!(status, StatusCode::OK);
+        let vessels = body["vessels"].as_array().expect("vessels");
+        assert_eq!(vessels.len(), 3);
+        assert!(vessels.iter().all(|v| v["track"]["type"] == "track"));
+    }
+
+    #[tokio::test]
+    async fn an_upload_queues_good_lines_and_counts_bad_ones() {
+        let (state, (mut rx, _snapshots), config) = state();
+        let id = &config.network.ids[0];
+        let body = format!(
+            "{{\"sensor\":\"{id}\",\"emitter\":\"E-1\",\"t_ns\":1}}\nbad\n{{\"sensor\":\"{id}\",\"emitter\":\"E-1\",\"t_ns\":2}}\n"
+        );
+        let request = Request::post("/api/v1/hits")
+            .body(Body::from(body))
+            .expect("request");
+        let (status, reply) = call(state, request).await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(reply["accepted"], 2);
+        assert_eq!(reply["rejected_by_reason"]["malformed"], 1);
+        assert_eq!(rx.recv().await.map(|h| h.hit.t_ns), Some(1));
+        assert_eq!(rx.recv().await.map(|h| h.hit.t_ns), Some(2));
+    }
+
+    #[tokio::test]
+    async fn readiness_ends_with_shutdown() {
+        let (state, _held, _) = state();
+        let token = state.shutdown.clone();
+        let ready = Request::get("/readyz")
+            .body(Body::empty())
+            .expect("request");
+        let response = app(state.clone()).oneshot(ready).await.expect("infallible");
+        assert_eq!(response.status(), StatusCode::OK);
+        token.cancel();
+        let ready = Request::get("/readyz")
+            .body(Body::empty())
+            .expect("request");
+        let response = app(state).oneshot(ready).await.expect("infallible");
+        assert_eq!(response.status(), StatusCode::SERVICE_UNAVAILABLE);
+    }
 }

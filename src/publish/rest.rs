@@ -63,7 +63,7 @@ pub async fn healthz() -> &'static str {
 
 /// Ready while the engine runs and the daemon is not shutting down.
 pub async fn readyz(State(state): State<AppState>) -> Response {
-    let engine_alive = state.snapshot.has_changed().is_ok();
+    let engine_alive = state.snapshots.engines_alive();
     if engine_alive && !state.shutdown.is_cancelled() {
         "ready".into_response()
     } else {
@@ -90,7 +90,7 @@ fn list_vessels(state: &AppState, q: &ListQuery, default: Format) -> Result<Resp
     let format = format_of(q, default)?;
     let filter = Filter::from_query(q.emitters.as_deref(), q.bbox.as_deref())
         .map_err(|e| ApiError::BadRequest(e.to_string()))?;
-    let snap = state.snapshot.borrow().clone();
+    let snap = state.snapshots.latest();
     let now_ns = state.clock.now_ns();
     let views = &state.views;
     let selected: Vec<&VesselSnapshot> = snap
@@ -117,7 +117,7 @@ pub async fn vessel(
     Query(q): Query<ListQuery>,
 ) -> Result<Response, ApiError> {
     let format = format_of(&q, Format::Json)?;
-    let snap = state.snapshot.borrow().clone();
+    let snap = state.snapshots.latest();
     let v = snap
         .vessels
         .get(&emitter)
@@ -135,7 +135,7 @@ pub async fn vessel_track(
     Query(q): Query<ListQuery>,
 ) -> Result<Response, ApiError> {
     let format = format_of(&q, Format::Json)?;
-    let snap = state.snapshot.borrow().clone();
+    let snap = state.snapshots.latest();
     let v = snap
         .vessels
         .get(&emitter)
@@ -167,7 +167,7 @@ pub async fn sensors_geojson(
 
 fn list_sensors(state: &AppState, q: &ListQuery, default: Format) -> Result<Response, ApiError> {
     let format = format_of(q, default)?;
-    let snap = state.snapshot.borrow().clone();
+    let snap = state.snapshots.latest();
     Ok(match format {
         Format::GeoJson => geojson(state.views.sensors_geojson(&snap.sensors)),
         Format::Json => {

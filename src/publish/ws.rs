@@ -196,7 +196,7 @@ async fn client(socket: WebSocket, mut filter: Filter, state: &AppState) -> &'st
 }
 
 fn queue_snapshot(outbox: &mut Outbox<Key, Utf8Bytes>, state: &AppState, filter: &Filter) {
-    let snap = state.snapshot.borrow().clone();
+    let snap = state.snapshots.latest();
     let text = state
         .views
         .snapshot_message(&snap, filter, state.clock.now_ns());
