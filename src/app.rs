@@ -342,6 +342,13 @@ fn cached<'a>(
         .or_insert_with(|| vec.with_label_values(&[label]))
 }
 
+fn transport_index(transport: Transport) -> usize {
+    Transport::ALL
+        .iter()
+        .position(|t| *t == transport)
+        .unwrap_or(0)
+}
+
 /// The engine task: the only owner of the [`Engine`].
 struct EngineDriver {
     engine: Engine,
@@ -374,8 +381,15 @@ impl EngineDriver {
                     }
                     let wall_ns = wall_clock_ns();
                     for hit in batch.drain(..) {
+                        let transport = hit.transport;
                         self.handle(hit, wall_ns);
+                        // Counted once handled, so "processed" includes its outcome.
+                        self.counters[transport_index(transport)].processed.inc();
                     }
+                    // A batch is milliseconds of solving: let the socket tasks on
+                    // this worker run before the next, or the kernel's UDP buffer
+                    // overflows while the engine keeps its worker.
+                    tokio::task::yield_now().await;
                 }
                 _ = snapshot_tick.tick() => self.publish_snapshot(),
                 _ = expire_tick.tick() => self.expire(),
@@ -386,11 +400,6 @@ impl EngineDriver {
     }
 
     fn handle(&mut self, ingest: IngestHit, wall_ns: i64) {
-        let idx = Transport::ALL
-            .iter()
-            .position(|t| *t == ingest.transport)
-            .unwrap_or(0);
-        self.counters[idx].processed.inc();
         let now_ns = self.clock.ns_at(ingest.received_at);
         let started = Instant::now();
         let step = self.engine.push(&ingest.hit, now_ns, wall_ns);
@@ -404,54 +413,58 @@ impl EngineDriver {
             Step::Pending(p) => {
                 cached(&mut self.labels.pending, &self.metrics.pending, p.reason()).inc();
             }
-            Step::Fix { fix, track } => {
+            Step::Fix { emitter, track } => {
                 self.metrics
                     .solve_seconds
                     .observe(started.elapsed().as_secs_f64());
-                let method = fix.solution.method.as_str();
-                cached(&mut self.labels.fixes, &self.metrics.fixes, method).inc();
                 cached(
                     &mut self.labels.track_updates,
                     &self.metrics.track_updates,
                     track.as_str(),
                 )
                 .inc();
+                let Some(fix) = self.engine.last_fix(&emitter) else {
+                    return;
+                };
+                cached(
+                    &mut self.labels.fixes,
+                    &self.metrics.fixes,
+                    fix.solution.method.as_str(),
+                )
+                .inc();
                 self.metrics.fix_drms_meters.observe(fix.solution.drms_m());
                 if listening {
-                    let position = self
-                        .engine
-                        .track(&fix.emitter)
+                    let live = self.engine.track(&emitter);
+                    let position = live
                         .and_then(|t| self.views.geodetic(t.estimate.position_m()))
                         .or(Some((fix.lat_deg, fix.lon_deg)));
-                    self.send(
-                        EventKind::Fix,
-                        &fix.emitter,
-                        position,
-                        self.views.fix_message(&fix, ingest.hit.t_ns),
-                    );
-                    if track.changed() {
-                        if let Some(t) = self.engine.track(&fix.emitter) {
-                            let text = serde_json::to_string(&self.views.track_record(
-                                fix.emitter.as_str(),
-                                &t.estimate,
-                                t.updates,
-                                0,
-                                Some(track.as_str()),
-                            ));
-                            if let Ok(text) = text {
-                                self.send(EventKind::Track, &fix.emitter, position, text);
-                            }
-                        }
+                    let fix_json = self.views.fix_message(fix, ingest.hit.t_ns);
+                    let track_json = live.filter(|_| track.changed()).and_then(|t| {
+                        serde_json::to_string(&self.views.track_record(
+                            emitter.as_str(),
+                            &t.estimate,
+                            t.updates,
+                            0,
+                            Some(track.as_str()),
+                        ))
+                        .ok()
+                    });
+                    self.send(EventKind::Fix, &emitter, position, fix_json);
+                    if let Some(text) = track_json {
+                        self.send(EventKind::Track, &emitter, position, text);
                     }
                 }
                 self.metrics
                     .hit_to_publish_seconds
                     .observe(ingest.received_at.elapsed().as_secs_f64());
             }
-            Step::NoFix(nofix) => {
+            Step::NoFix { emitter } => {
                 self.metrics
                     .solve_seconds
                     .observe(started.elapsed().as_secs_f64());
+                let Some(nofix) = self.engine.last_nofix(&emitter) else {
+                    return;
+                };
                 cached(
                     &mut self.labels.nofixes,
                     &self.metrics.nofixes,
@@ -461,14 +474,10 @@ impl EngineDriver {
                 if listening {
                     let position = self
                         .engine
-                        .track(&nofix.emitter)
+                        .track(&emitter)
                         .and_then(|t| self.views.geodetic(t.estimate.position_m()));
-                    self.send(
-                        EventKind::NoFix,
-                        &nofix.emitter,
-                        position,
-                        self.views.nofix_message(&nofix),
-                    );
+                    let text = self.views.nofix_message(nofix);
+                    self.send(EventKind::NoFix, &emitter, position, text);
                 }
             }
         }

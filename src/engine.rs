@@ -6,7 +6,7 @@
 //! One task owns an `Engine` (see `app`); nothing else mutates it, so nothing here
 //! locks. Process time (`now_ns`) is an argument; data time is the hits' own.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
 use crate::config::Config;
@@ -30,11 +30,16 @@ pub enum Step {
         ahead_ms: i64,
     },
     Pending(Pending),
+    /// A fix of `emitter`, now its [`Engine::last_fix`]; `track` says what it did
+    /// to the vessel's track.
     Fix {
-        fix: Box<Fix>,
+        emitter: EmitterId,
         track: UpdateKind,
     },
-    NoFix(NoFix),
+    /// A window of `emitter` gave no fix, now its [`Engine::last_nofix`].
+    NoFix {
+        emitter: EmitterId,
+    },
 }
 
 /// What the engine remembers of a vessel besides its track.
@@ -45,6 +50,8 @@ struct VesselState {
     fixes: u64,
     nofixes: u64,
     last_activity_ns: i64,
+    /// Listed in `Engine::dirty` since the last snapshot.
+    dirty: bool,
 }
 
 /// A vessel as the REST API and new WebSocket clients see it.
@@ -135,8 +142,8 @@ pub struct Engine {
     tracker: Tracker,
     sensors: SensorStatus,
     vessels: HashMap<EmitterId, VesselState>,
-    /// Vessels changed since the last snapshot.
-    dirty: HashSet<EmitterId>,
+    /// Vessels changed since the last snapshot (each listed once, by its flag).
+    dirty: Vec<EmitterId>,
     removed: Vec<EmitterId>,
     published: Arc<BTreeMap<String, Arc<VesselSnapshot>>>,
     newest_hit_ns: Option<i64>,
@@ -152,7 +159,7 @@ impl Engine {
             tracker: Tracker::new(config.tracking.clone()),
             sensors: SensorStatus::new(config.network.len(), offline_after_ns),
             vessels: HashMap::new(),
-            dirty: HashSet::new(),
+            dirty: Vec::new(),
             removed: Vec::new(),
             published: Arc::default(),
             newest_hit_ns: None,
@@ -180,28 +187,45 @@ impl Engine {
             Err(rejection) => Step::Rejected(rejection),
             Ok(Output::Pending(pending)) => Step::Pending(pending),
             Ok(Output::Fix(fix)) => {
+                let emitter = fix.emitter.clone();
                 let track = self
                     .tracker
-                    .update(&fix.emitter, &Measurement::from_fix(&fix), now_ns);
-                let v = self.vessels.entry(fix.emitter.clone()).or_default();
+                    .update(&emitter, &Measurement::from_fix(&fix), now_ns);
+                let v = self.vessels.entry(emitter.clone()).or_default();
                 v.fixes += 1;
                 v.last_activity_ns = now_ns;
-                v.last_fix = Some(fix.clone());
-                self.dirty.insert(fix.emitter.clone());
-                Step::Fix {
-                    fix: Box::new(fix),
-                    track,
+                v.last_fix = Some(fix);
+                if !v.dirty {
+                    v.dirty = true;
+                    self.dirty.push(emitter.clone());
                 }
+                Step::Fix { emitter, track }
             }
             Ok(Output::NoFix(nofix)) => {
-                let v = self.vessels.entry(nofix.emitter.clone()).or_default();
+                let emitter = nofix.emitter.clone();
+                let v = self.vessels.entry(emitter.clone()).or_default();
                 v.nofixes += 1;
                 v.last_activity_ns = now_ns;
-                v.last_nofix = Some(nofix.clone());
-                self.dirty.insert(nofix.emitter.clone());
-                Step::NoFix(nofix)
+                v.last_nofix = Some(nofix);
+                if !v.dirty {
+                    v.dirty = true;
+                    self.dirty.push(emitter.clone());
+                }
+                Step::NoFix { emitter }
             }
         }
+    }
+
+    /// The newest fix of a vessel.
+    #[must_use]
+    pub fn last_fix(&self, emitter: &EmitterId) -> Option<&Fix> {
+        self.vessels.get(emitter)?.last_fix.as_ref()
+    }
+
+    /// The newest no-fix of a vessel.
+    #[must_use]
+    pub fn last_nofix(&self, emitter: &EmitterId) -> Option<&NoFix> {
+        self.vessels.get(emitter)?.last_nofix.as_ref()
     }
 
     /// The current track of a vessel.
@@ -248,10 +272,8 @@ impl Engine {
             }
             keep
         });
-        for e in &gone {
-            self.dirty.remove(e);
-            self.removed.push(e.clone());
-        }
+        // A removed vessel still listed as dirty is skipped by the snapshot.
+        self.removed.extend(gone.iter().cloned());
         gone
     }
 
@@ -262,10 +284,11 @@ impl Engine {
             for e in self.removed.drain(..) {
                 map.remove(e.as_str());
             }
-            for e in self.dirty.drain() {
-                let Some(v) = self.vessels.get(&e) else {
+            for e in self.dirty.drain(..) {
+                let Some(v) = self.vessels.get_mut(&e) else {
                     continue;
                 };
+                v.dirty = false;
                 let snapshot = VesselSnapshot {
                     emitter: e.clone(),
                     last_fix: v.last_fix.clone(),

@@ -37,6 +37,9 @@ pub struct FleetArgs {
     /// Seed of the fleet and its simulation.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Engine tasks (`server.engine_shards`).
+    #[arg(long, default_value_t = 2)]
+    pub shards: usize,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -208,7 +211,11 @@ fn machine() -> String {
         })
         .unwrap_or_else(|| "unknown".into());
     let cores = std::thread::available_parallelism().map_or(0, std::num::NonZero::get);
-    format!("{cores} cores, {cpu}")
+    let load = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|l| l.split_whitespace().next().map(str::to_owned))
+        .unwrap_or_else(|| "?".into());
+    format!("{cores} cores, {cpu}, load average {load} at start")
 }
 
 /// Traffic for `rate` hits/s over `duration_s` from `args`' fleet, shifted so no
@@ -241,6 +248,8 @@ fn traffic(
     crate::feed::shift_for_replay(&mut hits, wall_clock_ns() + 500_000_000, speed);
     let mut config = scenario.config.clone();
     config.solver.method = args.method;
+    anyhow::ensure!((1..=64).contains(&args.shards), "--shards must be 1 to 64");
+    config.server.engine_shards = args.shards;
     let datagrams = pack(&hits, &config, speed, crate::feed::MAX_DATAGRAM_BYTES)?;
     Ok((config, hits, datagrams, speed))
 }
@@ -353,9 +362,10 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
         daemon.await.context("daemon task")??;
         println!("beamfix bench ingest — {} — {}", today(), machine());
         println!(
-            "fleet: {} vessels, method {}, data speed x{speed:.1}",
+            "fleet: {} vessels, method {}, {} engine shard(s), data speed x{speed:.1}",
             args.fleet.vessels,
-            args.fleet.method.as_str()
+            args.fleet.method.as_str(),
+            args.fleet.shards
         );
         println!(
             "offered: {n_hits} hits in {} datagrams over {:.2} s = {:.0} hits/s",
@@ -460,9 +470,10 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
         latencies_ms.sort_by(f64::total_cmp);
         println!("beamfix bench latency — {} — {}", today(), machine());
         println!(
-            "fleet: {} vessels, method {}, data speed x{speed:.1}",
+            "fleet: {} vessels, method {}, {} engine shard(s), data speed x{speed:.1}",
             args.fleet.vessels,
-            args.fleet.method.as_str()
+            args.fleet.method.as_str(),
+            args.fleet.shards
         );
         println!(
             "offered: {n_hits} hits over {:.2} s = {:.0} hits/s over UDP; one WebSocket client",

@@ -20,7 +20,7 @@ pub struct Metrics {
     pub hits_received: IntCounterVec,
     /// Hit lines rejected, by transport and reason (wire, queue or pipeline).
     pub hits_rejected: IntCounterVec,
-    /// Hits the pipeline task took from its queue, by transport.
+    /// Hits the engine tasks have handled (whatever the outcome), by transport.
     pub hits_processed: IntCounterVec,
     pub udp_datagrams: IntCounter,
     /// Accepted hits that completed no window, by why.
@@ -85,7 +85,7 @@ impl Metrics {
             )?),
             hits_processed: reg!(counter_vec(
                 "hits_processed_total",
-                "Decoded hits the pipeline task took from its queue, by transport.",
+                "Decoded hits the engine has handled, whatever the outcome, by transport.",
                 &["transport"]
             )?),
             udp_datagrams: reg!(IntCounter::new(
