@@ -153,6 +153,9 @@ pub enum BenchCommand {
     Latency(crate::loadtest::LatencyArgs),
     /// Memory per tracked vessel (RSS growth with N vessels).
     Memory(crate::loadtest::MemoryArgs),
+    /// (internal) One measurement of `bench memory`, in a fresh process.
+    #[command(hide = true)]
+    MemoryChild(crate::loadtest::MemoryChildArgs),
 }
 
 /// Loads a config file, or the embedded default.

@@ -71,9 +71,13 @@ pub struct MemoryArgs {
     /// The larger fleet; the smaller is a quarter of it.
     #[arg(long, default_value_t = 4000)]
     pub vessels: usize,
-    /// Seconds of simulated traffic per vessel (enough to fill the track history).
-    #[arg(long, default_value_t = 700.0)]
+    /// Seconds of simulated traffic per vessel: a fix per hit, about 2.4 a second,
+    /// so 150 s fills the default 256-point track history.
+    #[arg(long, default_value_t = 150.0)]
     pub duration_s: f64,
+    /// Estimator; the state kept per vessel is the same for both, `paper` is faster.
+    #[arg(long, default_value = "paper")]
+    pub method: Method,
 }
 
 /// Beam hits per vessel per second of the synthetic fleet, about: six sensors,
@@ -494,27 +498,42 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
     })
 }
 
-/// `beamfix bench memory`.
+/// `beamfix bench memory`: for two fleet sizes, writes the fleet's hits to a file
+/// and runs `beamfix bench memory-child` on it, a fresh process whose resident
+/// memory grows only by what the engine keeps (no memory freed by the simulator
+/// to hide in).
 pub fn memory(args: &MemoryArgs) -> Result<()> {
     let big = args.vessels.max(4);
     let small = big / 4;
+    let exe = std::env::current_exe().context("find the beamfix binary")?;
     let measure = |n: usize| -> Result<(u64, usize)> {
         let scenario = fleet(n, args.duration_s, 7)?;
         let hits = scenario.run().hits;
-        let config = Arc::new(Config::from_toml(EMBEDDED_DEFAULT)?);
-        let before = rss_bytes().context("read VmRSS")?;
-        let mut engine = crate::engine::Engine::new(config);
-        for (i, h) in hits.iter().enumerate() {
-            engine.push(h, i as i64, i64::MAX);
+        let path = std::env::temp_dir().join(format!("beamfix-memory-{n}.ndjson"));
+        {
+            let mut w = std::io::BufWriter::new(std::fs::File::create(&path)?);
+            for h in &hits {
+                serde_json::to_writer(&mut w, &HitRecord::new(h, &scenario.config.network))?;
+                std::io::Write::write_all(&mut w, b"\n")?;
+            }
+            std::io::Write::flush(&mut w)?;
         }
-        // The daemon keeps its latest snapshot (shared with REST) as well.
-        let snapshot = engine.snapshot(hits.len() as i64);
-        let after = rss_bytes().context("read VmRSS")?;
-        let tracked = engine.active_vessels();
-        drop(snapshot);
-        drop(engine);
-        drop(hits);
-        Ok((after.saturating_sub(before), tracked))
+        let output = std::process::Command::new(&exe)
+            .args(["bench", "memory-child", "--method", args.method.as_str(), "--input"])
+            .arg(&path)
+            .output()
+            .context("run the measuring child")?;
+        let _ = std::fs::remove_file(&path);
+        anyhow::ensure!(
+            output.status.success(),
+            "child failed: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let text = String::from_utf8_lossy(&output.stdout);
+        let mut parts = text.split_whitespace();
+        let bytes = parts.next().and_then(|b| b.parse().ok()).context("child output")?;
+        let tracked = parts.next().and_then(|b| b.parse().ok()).context("child output")?;
+        Ok((bytes, tracked))
     };
     let (small_bytes, small_tracked) = measure(small)?;
     let (big_bytes, big_tracked) = measure(big)?;
@@ -522,15 +541,65 @@ pub fn memory(args: &MemoryArgs) -> Result<()> {
         / (big_tracked as f64 - small_tracked as f64).max(1.0);
     println!("beamfix bench memory — {} — {}", today(), machine());
     println!(
-        "{small_tracked} tracked vessels: RSS +{:.1} MiB; {big_tracked}: +{:.1} MiB",
-        small_bytes as f64 / 1048576.0,
-        big_bytes as f64 / 1048576.0
+        "{small_tracked} tracked vessels: RSS +{:.1} MiB ({:.1} KiB each); {big_tracked}: +{:.1} MiB ({:.1} KiB each)",
+        small_bytes as f64 / 1_048_576.0,
+        small_bytes as f64 / 1024.0 / small_tracked.max(1) as f64,
+        big_bytes as f64 / 1_048_576.0,
+        big_bytes as f64 / 1024.0 / big_tracked.max(1) as f64,
     );
     println!(
-        "memory per tracked vessel (slope, {} s of traffic each, full track history): {:.1} KiB",
+        "memory per tracked vessel (slope between the two; {} s of traffic each, method {}, \
+         track history of up to {} points): {:.1} KiB",
         args.duration_s,
+        args.method.as_str(),
+        crate::config::RawTracking::default().history_points,
         per_vessel / 1024.0
     );
+    Ok(())
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct MemoryChildArgs {
+    /// Hits NDJSON to feed.
+    #[arg(long)]
+    pub input: std::path::PathBuf,
+    #[arg(long, default_value = "paper")]
+    pub method: Method,
+}
+
+/// `beamfix bench memory-child`: feeds a hit file to an engine, streaming, and
+/// prints the resident memory growth in bytes and the vessels tracked.
+pub fn memory_child(args: &MemoryChildArgs) -> Result<()> {
+    use std::io::BufRead;
+    let mut config = Config::from_toml(EMBEDDED_DEFAULT)?;
+    config.solver.method = args.method;
+    let config = Arc::new(config);
+    let mut reader = std::io::BufReader::new(std::fs::File::open(&args.input)?);
+    let mut decoder = crate::wire::Decoder::new();
+    let mut line = Vec::with_capacity(256);
+    let before = rss_bytes().context("read VmRSS")?;
+    let mut engine = crate::engine::Engine::new(config.clone());
+    let mut n = 0_i64;
+    loop {
+        line.clear();
+        if reader.read_until(b'\n', &mut line)? == 0 {
+            break;
+        }
+        let text = line.strip_suffix(b"\n").unwrap_or(&line);
+        if let Ok(hit) = decoder.decode_line(text, &config.network) {
+            engine.push(&hit, n, i64::MAX);
+            n += 1;
+        }
+    }
+    // The daemon keeps its latest snapshot (shared with REST) as well.
+    let snapshot = engine.snapshot(n);
+    let after = rss_bytes().context("read VmRSS")?;
+    println!(
+        "{} {}",
+        after.saturating_sub(before),
+        engine.active_vessels()
+    );
+    drop(snapshot);
     Ok(())
 }
 

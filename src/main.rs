@@ -30,6 +30,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Ingest(a)) => beamfix::loadtest::ingest(a),
         Command::Bench(BenchCommand::Latency(a)) => beamfix::loadtest::latency(a),
         Command::Bench(BenchCommand::Memory(a)) => beamfix::loadtest::memory(a),
+        Command::Bench(BenchCommand::MemoryChild(a)) => beamfix::loadtest::memory_child(a),
         Command::Serve(a) => cli::serve(a),
         Command::Demo(a) => cli::demo(a),
     };
