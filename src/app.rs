@@ -30,6 +30,11 @@ use crate::publish::{self, AppState, EventKind, Snapshots, StreamEvent};
 
 /// Hits the engine takes from its queue at a time.
 const ENGINE_BATCH: usize = 512;
+/// Changed vessels an engine rebuilds for its snapshot between two batches of hits.
+const SNAPSHOT_STEP_VESSELS: usize = 32;
+/// How often the gauges spanning every shard are set (each costs a merge of the
+/// shards' snapshots).
+const STATUS_EVERY: Duration = Duration::from_secs(1);
 /// How often silent vessels and emitters are expired.
 const EXPIRE_EVERY: Duration = Duration::from_secs(1);
 
@@ -201,8 +206,14 @@ impl App {
                 metrics: metrics.clone(),
                 clock,
                 active_reported: 0,
+                snapshot_due: false,
+                graveyard: Vec::new(),
             };
-            tasks.spawn(driver.run(hit_rx));
+            // Solving is CPU-bound: each engine gets a thread of its own (from the
+            // blocking pool) rather than a runtime worker, so it never delays the
+            // socket tasks and the kernel schedules it fairly against them.
+            let runtime = tokio::runtime::Handle::current();
+            tasks.spawn_blocking(move || runtime.block_on(driver.run(hit_rx)));
         }
         let snapshots = Snapshots::new(snapshot_rxs);
         tasks.spawn(report_status(
@@ -210,7 +221,7 @@ impl App {
             hit_tx.clone(),
             self.events.clone(),
             metrics.clone(),
-            config.server.snapshot_interval,
+            STATUS_EVERY,
             shutdown.clone(),
         ));
 
@@ -226,8 +237,14 @@ impl App {
         };
         let router = publish::app(state);
         let token = shutdown.clone();
+        // Stream messages are small and must go out at once: no Nagle delay.
+        let http = axum::serve::ListenerExt::tap_io(self.http, |tcp| {
+            if let Err(e) = tcp.set_nodelay(true) {
+                tracing::debug!(error = %e, "cannot set TCP_NODELAY");
+            }
+        });
         tasks.spawn(async move {
-            let served = axum::serve(self.http, router)
+            let served = axum::serve(http, router)
                 .with_graceful_shutdown(token.cancelled_owned())
                 .await;
             if let Err(e) = served {
@@ -361,6 +378,10 @@ struct EngineDriver {
     clock: Clock,
     /// This shard's share of `vessels_active`, as last added to the gauge.
     active_reported: i64,
+    /// A snapshot round is under way (the tick came, the round is not done).
+    snapshot_due: bool,
+    /// Vessels of replaced snapshots, freed a few at a time.
+    graveyard: Vec<Arc<crate::engine::VesselSnapshot>>,
 }
 
 impl EngineDriver {
@@ -386,16 +407,21 @@ impl EngineDriver {
                         // Counted once handled, so "processed" includes its outcome.
                         self.counters[transport_index(transport)].processed.inc();
                     }
-                    // A batch is milliseconds of solving: let the socket tasks on
-                    // this worker run before the next, or the kernel's UDP buffer
-                    // overflows while the engine keeps its worker.
-                    tokio::task::yield_now().await;
+
                 }
-                _ = snapshot_tick.tick() => self.publish_snapshot(),
+                _ = snapshot_tick.tick() => {
+                    self.snapshot_due = true;
+                    self.snapshot_step();
+                }
+                // Between batches, a snapshot under way takes another step, and
+                // a replaced one is freed a little more.
+                () = std::future::ready(()), if self.snapshot_due => self.snapshot_step(),
+                () = std::future::ready(()), if !self.graveyard.is_empty() => self.bury(),
                 _ = expire_tick.tick() => self.expire(),
             }
         }
-        self.publish_snapshot();
+        let last = self.engine.snapshot(self.clock.now_ns());
+        self.publish(last);
         tracing::debug!("engine stopped: queue drained");
     }
 
@@ -500,14 +526,37 @@ impl EngineDriver {
         let _ = self.events.send(Arc::new(event));
     }
 
-    fn publish_snapshot(&mut self) {
-        let snapshot = self.engine.snapshot(self.clock.now_ns());
+    fn snapshot_step(&mut self) {
+        if let Some(snapshot) = self
+            .engine
+            .snapshot_step(self.clock.now_ns(), SNAPSHOT_STEP_VESSELS)
+        {
+            self.snapshot_due = false;
+            self.publish(snapshot);
+        }
+    }
+
+    fn publish(&mut self, snapshot: Snapshot) {
         let active = i64::try_from(self.engine.active_vessels()).unwrap_or(i64::MAX);
         self.metrics
             .vessels_active
             .add(active - self.active_reported);
         self.active_reported = active;
-        self.snapshots.send_replace(Arc::new(snapshot));
+        let replaced = self.snapshots.send_replace(Arc::new(snapshot));
+        // Freeing the replaced snapshot (every vessel that changed since) at once
+        // would stall the hits behind it: its vessels are freed a few at a time
+        // between batches instead, on this thread, where they were allocated.
+        if let Ok(old) = Arc::try_unwrap(replaced) {
+            if let Ok(map) = Arc::try_unwrap(old.vessels) {
+                self.graveyard.extend(map.into_values());
+            }
+        }
+    }
+
+    /// Frees a few vessels of replaced snapshots.
+    fn bury(&mut self) {
+        let keep = self.graveyard.len().saturating_sub(SNAPSHOT_STEP_VESSELS);
+        self.graveyard.truncate(keep);
     }
 
     fn expire(&mut self) {

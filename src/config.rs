@@ -616,7 +616,7 @@ impl Default for RawServer {
             ws_max_pending_messages: 4096,
             ws_max_stall_ms: 10_000,
             sensor_offline_after_s: 30.0,
-            snapshot_interval_ms: 100,
+            snapshot_interval_ms: 500,
             max_clock_ahead_s: 5.0,
             shutdown_grace_ms: 5000,
         }

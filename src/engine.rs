@@ -45,8 +45,8 @@ pub enum Step {
 /// What the engine remembers of a vessel besides its track.
 #[derive(Debug, Clone, Default)]
 struct VesselState {
-    last_fix: Option<Fix>,
-    last_nofix: Option<NoFix>,
+    last_fix: Option<Arc<Fix>>,
+    last_nofix: Option<Arc<NoFix>>,
     fixes: u64,
     nofixes: u64,
     last_activity_ns: i64,
@@ -58,8 +58,8 @@ struct VesselState {
 #[derive(Debug, Clone)]
 pub struct VesselSnapshot {
     pub emitter: EmitterId,
-    pub last_fix: Option<Fix>,
-    pub last_nofix: Option<NoFix>,
+    pub last_fix: Option<Arc<Fix>>,
+    pub last_nofix: Option<Arc<NoFix>>,
     pub fixes: u64,
     pub nofixes: u64,
     pub track: Option<TrackSnapshot>,
@@ -93,7 +93,8 @@ impl TrackSnapshot {
 pub struct Snapshot {
     /// Process time the snapshot was taken, ns.
     pub taken_at_ns: i64,
-    pub vessels: Arc<BTreeMap<String, Arc<VesselSnapshot>>>,
+    /// By emitter id (cheap to clone: the ids are shared).
+    pub vessels: Arc<BTreeMap<EmitterId, Arc<VesselSnapshot>>>,
     pub sensors: Vec<SensorView>,
 }
 
@@ -145,7 +146,10 @@ pub struct Engine {
     /// Vessels changed since the last snapshot (each listed once, by its flag).
     dirty: Vec<EmitterId>,
     removed: Vec<EmitterId>,
-    published: Arc<BTreeMap<String, Arc<VesselSnapshot>>>,
+    /// Vessels still to rebuild in the snapshot round under way.
+    round: Vec<EmitterId>,
+    round_open: bool,
+    published: Arc<BTreeMap<EmitterId, Arc<VesselSnapshot>>>,
     newest_hit_ns: Option<i64>,
 }
 
@@ -161,6 +165,8 @@ impl Engine {
             vessels: HashMap::new(),
             dirty: Vec::new(),
             removed: Vec::new(),
+            round: Vec::new(),
+            round_open: false,
             published: Arc::default(),
             newest_hit_ns: None,
             config,
@@ -194,7 +200,7 @@ impl Engine {
                 let v = self.vessels.entry(emitter.clone()).or_default();
                 v.fixes += 1;
                 v.last_activity_ns = now_ns;
-                v.last_fix = Some(fix);
+                v.last_fix = Some(Arc::new(fix));
                 if !v.dirty {
                     v.dirty = true;
                     self.dirty.push(emitter.clone());
@@ -206,7 +212,7 @@ impl Engine {
                 let v = self.vessels.entry(emitter.clone()).or_default();
                 v.nofixes += 1;
                 v.last_activity_ns = now_ns;
-                v.last_nofix = Some(nofix);
+                v.last_nofix = Some(Arc::new(nofix));
                 if !v.dirty {
                     v.dirty = true;
                     self.dirty.push(emitter.clone());
@@ -219,13 +225,13 @@ impl Engine {
     /// The newest fix of a vessel.
     #[must_use]
     pub fn last_fix(&self, emitter: &EmitterId) -> Option<&Fix> {
-        self.vessels.get(emitter)?.last_fix.as_ref()
+        self.vessels.get(emitter)?.last_fix.as_deref()
     }
 
     /// The newest no-fix of a vessel.
     #[must_use]
     pub fn last_nofix(&self, emitter: &EmitterId) -> Option<&NoFix> {
-        self.vessels.get(emitter)?.last_nofix.as_ref()
+        self.vessels.get(emitter)?.last_nofix.as_deref()
     }
 
     /// The current track of a vessel.
@@ -279,12 +285,36 @@ impl Engine {
 
     /// A snapshot at process time `now_ns`, rebuilding only vessels that changed.
     pub fn snapshot(&mut self, now_ns: i64) -> Snapshot {
-        if !self.dirty.is_empty() || !self.removed.is_empty() {
-            let map = Arc::make_mut(&mut self.published);
-            for e in self.removed.drain(..) {
-                map.remove(e.as_str());
+        loop {
+            if let Some(s) = self.snapshot_step(now_ns, usize::MAX) {
+                return s;
             }
-            for e in self.dirty.drain(..) {
+        }
+    }
+
+    /// One step of building a snapshot: rebuilds at most `budget` changed vessels
+    /// and returns the snapshot once every vessel that had changed when the round
+    /// began is rebuilt. Taking a snapshot in steps between hits keeps its cost
+    /// from delaying the hits that arrive meanwhile.
+    pub fn snapshot_step(&mut self, now_ns: i64, budget: usize) -> Option<Snapshot> {
+        if !self.round_open {
+            self.round_open = true;
+            std::mem::swap(&mut self.round, &mut self.dirty);
+            if !self.removed.is_empty() {
+                let map = Arc::make_mut(&mut self.published);
+                for e in self.removed.drain(..) {
+                    map.remove(&e);
+                }
+            }
+        }
+        if !self.round.is_empty() {
+            // Copies the map once per round (the last snapshot still shares it);
+            // later steps of the round find it unshared.
+            let map = Arc::make_mut(&mut self.published);
+            for _ in 0..budget {
+                let Some(e) = self.round.pop() else {
+                    break;
+                };
                 let Some(v) = self.vessels.get_mut(&e) else {
                     continue;
                 };
@@ -297,14 +327,18 @@ impl Engine {
                     nofixes: v.nofixes,
                     track: self.tracker.get(&e).map(TrackSnapshot::of),
                 };
-                map.insert(e.as_str().to_owned(), Arc::new(snapshot));
+                map.insert(e, Arc::new(snapshot));
             }
         }
-        Snapshot {
+        if !self.round.is_empty() {
+            return None;
+        }
+        self.round_open = false;
+        Some(Snapshot {
             taken_at_ns: now_ns,
             vessels: self.published.clone(),
             sensors: self.sensors.views(now_ns).collect(),
-        }
+        })
     }
 }
 
@@ -394,6 +428,37 @@ mod tests {
         }
         let hits_of = |s: &Snapshot| s.sensors.iter().map(|x| x.hits_total).collect::<Vec<_>>();
         assert_eq!(hits_of(&merged), hits_of(&single));
+    }
+
+    #[test]
+    fn a_snapshot_taken_in_steps_equals_one_taken_at_once() {
+        let (config, hits) = rhine();
+        let mut stepped = Engine::new(config.clone());
+        let mut whole = Engine::new(config);
+        let mut steps = 0;
+        let mut last = None;
+        for (i, h) in hits.iter().enumerate() {
+            stepped.push(h, 0, i64::MAX);
+            whole.push(h, 0, i64::MAX);
+            // One vessel per step, interleaved with hits: vessels changed after
+            // the round began wait for the next round.
+            if let Some(s) = stepped.snapshot_step(i as i64, 1) {
+                last = Some(s);
+            }
+            steps += 1;
+        }
+        assert!(steps > 0 && last.is_some());
+        let stepped_final = stepped.snapshot(0);
+        let whole_final = whole.snapshot(0);
+        assert_eq!(stepped_final.vessels.len(), whole_final.vessels.len());
+        for (k, v) in whole_final.vessels.iter() {
+            let s = &stepped_final.vessels[k];
+            assert_eq!(s.fixes, v.fixes, "{k}");
+            assert_eq!(
+                s.track.as_ref().map(|t| t.updates),
+                v.track.as_ref().map(|t| t.updates)
+            );
+        }
     }
 
     #[test]

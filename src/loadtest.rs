@@ -47,6 +47,9 @@ pub struct IngestArgs {
     /// Hits per second offered over UDP.
     #[arg(long, default_value_t = 200_000)]
     pub rate: u64,
+    /// Largest datagram, bytes: 1472 (one Ethernet MTU) packs about 22 hits.
+    #[arg(long, default_value_t = crate::feed::MAX_DATAGRAM_BYTES)]
+    pub datagram_bytes: usize,
     /// Seconds of sending.
     #[arg(long, default_value_t = 10.0)]
     pub duration_s: f64,
@@ -59,6 +62,10 @@ pub struct LatencyArgs {
     /// Hits per second offered over UDP.
     #[arg(long, default_value_t = 20_000)]
     pub rate: u64,
+    /// Largest datagram, bytes. The default, 1, sends each hit alone, as a sensor
+    /// reports a hit the moment it sees it.
+    #[arg(long, default_value_t = 1)]
+    pub datagram_bytes: usize,
     /// Seconds of sending.
     #[arg(long, default_value_t = 10.0)]
     pub duration_s: f64,
@@ -87,7 +94,8 @@ const HITS_PER_VESSEL_S: f64 = 2.4;
 /// A synthetic fleet on the Rhine network: under way on rectangular loops in the
 /// reach, or (one in five) at anchor, periods 2 to 3 s.
 pub fn fleet(vessels: usize, duration_s: f64, seed: u64) -> Result<Scenario> {
-    let config = Config::embedded_default()?;
+    // The daemon under test takes `BEAMFIX_SECTION__KEY` overrides, as `serve` does.
+    let config = Config::from_toml_with_env(EMBEDDED_DEFAULT, std::env::vars())?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let raw: Vec<RawVessel> = (0..vessels)
         .map(|i| {
@@ -177,6 +185,23 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
+/// The upper bound of the histogram bucket holding quantile `q`: an upper bound
+/// of that quantile, at the bucket resolution (a factor of 2 here).
+#[must_use]
+pub fn histogram_quantile(h: &prometheus::Histogram, q: f64) -> f64 {
+    use prometheus::core::Collector;
+    let families = h.collect();
+    let Some(metric) = families.first().and_then(|f| f.get_metric().first()) else {
+        return f64::NAN;
+    };
+    let hist = metric.get_histogram();
+    let wanted = q * hist.get_sample_count() as f64;
+    hist.get_bucket()
+        .iter()
+        .find(|b| b.cumulative_count() as f64 >= wanted)
+        .map_or(f64::INFINITY, |b| b.upper_bound())
+}
+
 /// Drops counted by the kernel on the UDP socket bound to `port` (the last column
 /// of `/proc/net/udp`), if it can be read.
 #[must_use]
@@ -227,6 +252,7 @@ fn machine() -> String {
 fn traffic(
     rate: u64,
     duration_s: f64,
+    datagram_bytes: usize,
     args: &FleetArgs,
 ) -> Result<(Config, Vec<Hit>, Vec<Datagram>, f64)> {
     anyhow::ensure!(
@@ -254,7 +280,7 @@ fn traffic(
     config.solver.method = args.method;
     anyhow::ensure!((1..=64).contains(&args.shards), "--shards must be 1 to 64");
     config.server.engine_shards = args.shards;
-    let datagrams = pack(&hits, &config, speed, crate::feed::MAX_DATAGRAM_BYTES)?;
+    let datagrams = pack(&hits, &config, speed, datagram_bytes)?;
     Ok((config, hits, datagrams, speed))
 }
 
@@ -313,7 +339,8 @@ fn today() -> String {
 
 /// `beamfix bench ingest`.
 pub fn ingest(args: &IngestArgs) -> Result<()> {
-    let (config, hits, datagrams, speed) = traffic(args.rate, args.duration_s, &args.fleet)?;
+    let (config, hits, datagrams, speed) =
+        traffic(args.rate, args.duration_s, args.datagram_bytes, &args.fleet)?;
     let n_hits = hits.len() as u64;
     drop(hits);
     let rt = runtime()?;
@@ -401,7 +428,8 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
 /// `beamfix bench latency`.
 pub fn latency(args: &LatencyArgs) -> Result<()> {
     use futures_util::StreamExt;
-    let (config, hits, datagrams, speed) = traffic(args.rate, args.duration_s, &args.fleet)?;
+    let (config, hits, datagrams, speed) =
+        traffic(args.rate, args.duration_s, args.datagram_bytes, &args.fleet)?;
     // Which datagram carried each hit, by (emitter, t_ns).
     let mut carrier: HashMap<(String, i64), usize> = HashMap::with_capacity(hits.len());
     let mut k = 0;
@@ -424,28 +452,40 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
         let shutdown = tokio_util::sync::CancellationToken::new();
         let daemon = tokio::spawn(app.run(shutdown.clone()));
         let url = format!("ws://{}/api/v1/stream", addrs.http);
-        let (mut ws, _) = tokio_tungstenite::connect_async(url).await?;
+        // A modest read buffer: tungstenite zero-fills it before every read.
+        let ws_config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
+            .read_buffer_size(16 * 1024);
+        let (mut ws, _) =
+            tokio_tungstenite::connect_async_with_config(url, Some(ws_config), true).await?;
         let epoch = Instant::now();
         // The client records each fix's arrival; latencies are computed after.
         let client = tokio::spawn(async move {
             let mut arrivals: Vec<(String, i64, u64)> = Vec::new();
+            let mut missed = 0_u64;
             while let Some(Ok(msg)) = ws.next().await {
                 let tokio_tungstenite::tungstenite::Message::Text(text) = msg else {
                     continue;
                 };
                 let at = u64::try_from(epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
-                let Ok(v) = serde_json::from_str::<serde_json::Value>(text.as_str()) else {
+                // Only the fields needed, borrowed: the client shares the cores.
+                #[derive(serde::Deserialize)]
+                struct Probe<'a> {
+                    #[serde(rename = "type")]
+                    kind: &'a str,
+                    emitter: Option<&'a str>,
+                    last_hit_t_ns: Option<i64>,
+                    count: Option<u64>,
+                }
+                let Ok(p) = serde_json::from_str::<Probe<'_>>(text.as_str()) else {
                     continue;
                 };
-                if v["type"] == "fix" {
-                    if let (Some(e), Some(t)) = (v["emitter"].as_str(), v["last_hit_t_ns"].as_i64()) {
-                        arrivals.push((e.to_owned(), t, at));
-                    }
-                } else if v["type"] == "missed" {
-                    tracing::warn!(%v, "the benchmark client missed messages");
+                match (p.kind, p.emitter, p.last_hit_t_ns) {
+                    ("fix", Some(e), Some(t)) => arrivals.push((e.to_owned(), t, at)),
+                    ("missed", _, _) => missed += p.count.unwrap_or(0),
+                    _ => {}
                 }
             }
-            arrivals
+            (arrivals, missed)
         });
         let datagrams = Arc::new(datagrams);
         let stamps: Arc<Vec<AtomicU64>> =
@@ -460,9 +500,11 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
         tokio::time::sleep(Duration::from_millis(500)).await;
         let publish = &metrics.hit_to_publish_seconds;
         let publish_mean_us = publish.get_sample_sum() / publish.get_sample_count().max(1) as f64 * 1e6;
+        let publish_p99_us = histogram_quantile(publish, 0.99) * 1e6;
+        let solve_p99_us = histogram_quantile(&metrics.solve_seconds, 0.99) * 1e6;
         shutdown.cancel();
         daemon.await.context("daemon task")??;
-        let arrivals = client.await.context("client task")?;
+        let (arrivals, missed) = client.await.context("client task")?;
         let mut latencies_ms: Vec<f64> = arrivals
             .iter()
             .filter_map(|(e, t, at)| {
@@ -480,7 +522,8 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
             args.fleet.shards
         );
         println!(
-            "offered: {n_hits} hits over {:.2} s = {:.0} hits/s over UDP; one WebSocket client",
+            "offered: {n_hits} hits in {} datagrams over {:.2} s = {:.0} hits/s over UDP; one WebSocket client",
+            datagrams.len(),
             send_elapsed.as_secs_f64(),
             n_hits as f64 / send_elapsed.as_secs_f64()
         );
@@ -493,7 +536,10 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
             quantile(&latencies_ms, 0.999),
             latencies_ms.last().copied().unwrap_or(f64::NAN),
         );
-        println!("daemon-side receive-to-publish mean: {publish_mean_us:.1} us");
+        println!(
+            "daemon side: receive-to-publish mean {publish_mean_us:.0} us, p99 <= {publish_p99_us:.0} us; \
+             grouping+solve p99 <= {solve_p99_us:.0} us; the client was told it missed {missed} messages"
+        );
         Ok(())
     })
 }
@@ -519,7 +565,13 @@ pub fn memory(args: &MemoryArgs) -> Result<()> {
             std::io::Write::flush(&mut w)?;
         }
         let output = std::process::Command::new(&exe)
-            .args(["bench", "memory-child", "--method", args.method.as_str(), "--input"])
+            .args([
+                "bench",
+                "memory-child",
+                "--method",
+                args.method.as_str(),
+                "--input",
+            ])
             .arg(&path)
             .output()
             .context("run the measuring child")?;
@@ -531,8 +583,14 @@ pub fn memory(args: &MemoryArgs) -> Result<()> {
         );
         let text = String::from_utf8_lossy(&output.stdout);
         let mut parts = text.split_whitespace();
-        let bytes = parts.next().and_then(|b| b.parse().ok()).context("child output")?;
-        let tracked = parts.next().and_then(|b| b.parse().ok()).context("child output")?;
+        let bytes = parts
+            .next()
+            .and_then(|b| b.parse().ok())
+            .context("child output")?;
+        let tracked = parts
+            .next()
+            .and_then(|b| b.parse().ok())
+            .context("child output")?;
         Ok((bytes, tracked))
     };
     let (small_bytes, small_tracked) = measure(small)?;

@@ -238,11 +238,11 @@ impl Views {
                 .map(|t| self.snapshot_track(emitter, t, now_ns)),
             fix: v
                 .last_fix
-                .as_ref()
+                .as_deref()
                 .map(|f| FixRecord::new(f, &self.config.network)),
             last_nofix: v
                 .last_nofix
-                .as_ref()
+                .as_deref()
                 .map(|n| NoFixRecord::new(n, &self.config.network)),
         }
     }

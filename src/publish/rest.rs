@@ -19,6 +19,7 @@ use super::{AppState, OPENAPI_JSON};
 use crate::engine::VesselSnapshot;
 use crate::ingest::{LineDecoder, Transport};
 use crate::metrics::reason;
+use crate::model::EmitterId;
 use crate::wire;
 
 /// Query parameters of the listing endpoints.
@@ -120,7 +121,7 @@ pub async fn vessel(
     let snap = state.snapshots.latest();
     let v = snap
         .vessels
-        .get(&emitter)
+        .get(&EmitterId::new(&emitter))
         .ok_or(ApiError::NotFound { what: "vessel" })?;
     let now_ns = state.clock.now_ns();
     Ok(match format {
@@ -138,7 +139,7 @@ pub async fn vessel_track(
     let snap = state.snapshots.latest();
     let v = snap
         .vessels
-        .get(&emitter)
+        .get(&EmitterId::new(&emitter))
         .ok_or(ApiError::NotFound { what: "vessel" })?;
     let track = v
         .track

@@ -31,6 +31,8 @@ use crate::model::EmitterId;
 const CLOSE_TOO_SLOW: u16 = 1008;
 /// WebSocket close code on shutdown (1001, going away).
 const CLOSE_GOING_AWAY: u16 = 1001;
+/// Read buffer of a client connection, bytes.
+const CLIENT_READ_BUFFER_BYTES: usize = 4096;
 
 #[derive(Debug, Default, Deserialize)]
 pub struct StreamQuery {
@@ -55,14 +57,17 @@ pub async fn stream(
             .inc();
         return ApiError::Unavailable("too many stream clients").into_response();
     };
-    ws.on_upgrade(move |socket| async move {
-        state.metrics.ws_clients.inc();
-        let end = client(socket, filter, &state).await;
-        state.metrics.ws_clients.dec();
-        state.metrics.ws_disconnects.with_label_values(&[end]).inc();
-        tracing::debug!(end, "stream client left");
-        drop(permit);
-    })
+    // Clients send only small control messages; a small read buffer matters
+    // because the WebSocket layer zero-fills it on every read attempt.
+    ws.read_buffer_size(CLIENT_READ_BUFFER_BYTES)
+        .on_upgrade(move |socket| async move {
+            state.metrics.ws_clients.inc();
+            let end = client(socket, filter, &state).await;
+            state.metrics.ws_clients.dec();
+            state.metrics.ws_disconnects.with_label_values(&[end]).inc();
+            tracing::debug!(end, "stream client left");
+            drop(permit);
+        })
 }
 
 type Key = (EventKind, EmitterId);
