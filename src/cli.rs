@@ -279,7 +279,8 @@ pub fn load_service_config(path: Option<&Path>) -> Result<Config> {
 pub fn serve(args: &ServeArgs) -> Result<()> {
     let mut config = load_service_config(args.config.as_deref())?;
     args.listen.apply(&mut config);
-    runtime()?.block_on(async {
+    let runtime = runtime()?;
+    let result = runtime.block_on(async {
         let app = crate::app::App::bind(config).await?;
         let shutdown = tokio_util::sync::CancellationToken::new();
         let token = shutdown.clone();
@@ -288,7 +289,10 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             token.cancel();
         });
         app.run(shutdown).await
-    })
+    });
+    // Anything still running after the grace period is not waited for.
+    runtime.shutdown_timeout(std::time::Duration::from_secs(1));
+    result
 }
 
 /// `beamfix demo`.
@@ -300,7 +304,10 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     let mut config = load_service_config(None)?;
     args.listen.apply(&mut config);
     let scenario = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).context("scenario")?;
-    runtime()?.block_on(crate::app::demo(config, scenario, args.speed))
+    let runtime = runtime()?;
+    let result = runtime.block_on(crate::app::demo(config, scenario, args.speed));
+    runtime.shutdown_timeout(std::time::Duration::from_secs(1));
+    result
 }
 
 /// Counts of one `locate` run, reported at the end.

@@ -60,7 +60,13 @@ async fn a_client_gets_only_the_emitters_and_area_it_subscribed_to() {
         .filter(|m| m["type"] == "fix" || m["type"] == "track")
         .all(|m| m["emitter"] == "E-211000003"));
 
-    // A subscribe message switches the filter and answers with a fresh snapshot.
+    // A subscribe message switches the filter and answers with a fresh snapshot
+    // (of the REST view: wait until that has every vessel).
+    wait_until("three vessels in the REST view", || async {
+        let v = app.get_json("/api/v1/vessels").await;
+        v["vessels"].as_array().map(Vec::len) == Some(3)
+    })
+    .await;
     by_emitter
         .send_text(r#"{"type":"subscribe","emitters":["E-211000002"]}"#)
         .await;
@@ -173,4 +179,38 @@ async fn a_client_that_stops_reading_is_dropped_and_stalls_nobody() {
     assert!(buffered > 0, "it had been sent messages before it stalled");
     app.stop().await;
     reader.await.expect("reader");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_falls_behind_the_fan_out_is_told_and_resynchronised() {
+    // A fan-out of one message: every burst of fixes laps the client's task.
+    let app = spawn_app_with(|c| c.server.ws_broadcast_capacity = 1).await;
+    let mut ws = app.ws("").await;
+    assert_eq!(ws.next_json().await.expect("snapshot")["type"], "snapshot");
+    let traffic = rhine(120.0);
+    send_paced(&app, &traffic.hits, |_| Via::Udp).await;
+    let lagged = app
+        .metrics
+        .ws_dropped_messages
+        .with_label_values(&["lagged"])
+        .get();
+    assert!(lagged > 0, "the client lagged");
+    // The client hears how much it lost, then gets a fresh snapshot.
+    let got = read_until(&mut ws, |m| {
+        m["type"] == "missed" && m["reason"] == "lagged"
+    })
+    .await;
+    let marker = got.last().expect("a marker");
+    assert!(marker["count"].as_u64().is_some_and(|n| n > 0));
+    // The snapshot is the REST view (as of its last refresh), so early in the
+    // traffic it may still be empty; it must come next all the same.
+    let next = ws.next_json().await.expect("a message after the marker");
+    let next = if next["type"] == "missed" {
+        ws.next_json().await.expect("a message after the markers")
+    } else {
+        next
+    };
+    assert_eq!(next["type"], "snapshot", "{next}");
+    assert!(next["vessels"].is_array());
+    app.stop().await;
 }
