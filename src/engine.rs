@@ -270,14 +270,22 @@ impl Engine {
         let mut gone = self.tracker.expire(now_ns);
         let limit = self.config.tracking.expire_after_ns;
         let tracker = &self.tracker;
+        let expired_tracks = &gone;
+        let mut trackless = Vec::new();
         self.vessels.retain(|emitter, v| {
+            // A vessel whose track expired goes with it (its tombstone is sent);
+            // one that never had a track goes when it has been silent as long.
+            if expired_tracks.contains(emitter) {
+                return false;
+            }
             let keep = tracker.get(emitter).is_some()
                 || now_ns.saturating_sub(v.last_activity_ns) <= limit;
-            if !keep && !gone.contains(emitter) {
-                gone.push(emitter.clone());
+            if !keep {
+                trackless.push(emitter.clone());
             }
             keep
         });
+        gone.extend(trackless);
         // A removed vessel still listed as dirty is skipped by the snapshot.
         self.removed.extend(gone.iter().cloned());
         gone
