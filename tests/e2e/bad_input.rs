@@ -4,7 +4,9 @@
 use tokio::io::AsyncWriteExt;
 use tokio::net::{TcpStream, UdpSocket};
 
-use crate::helpers::{line, metric, rhine, send_paced, send_paced_on, spawn_app, wait_until, Via};
+use crate::helpers::{
+    line, metric, rhine, send_paced, send_paced_on, spawn_app, spawn_app_with, wait_until, Via,
+};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_lines_and_unknown_sensors_are_counted_and_harm_no_vessel() {
@@ -139,5 +141,40 @@ async fn bad_lines_and_unknown_sensors_are_counted_and_harm_no_vessel() {
         ),
         2.0
     );
+    app.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tcp_connections_beyond_the_limit_or_idle_too_long_are_closed() {
+    use tokio::io::AsyncReadExt;
+    let app = spawn_app_with(|c| {
+        c.server.tcp_max_connections = 1;
+        c.server.tcp_idle_timeout = std::time::Duration::from_secs(1);
+    })
+    .await;
+    let mut first = TcpStream::connect(app.addrs.tcp).await.expect("connect");
+    wait_until("the first connection to be served", || async {
+        app.metrics.tcp_connections.get() == 1
+    })
+    .await;
+    // The second is accepted and closed at once: it reads end-of-stream.
+    let mut second = TcpStream::connect(app.addrs.tcp).await.expect("connect");
+    let mut buf = [0_u8; 1];
+    let n = tokio::time::timeout(crate::helpers::DEADLINE, second.read(&mut buf))
+        .await
+        .expect("closed within the deadline")
+        .unwrap_or(0);
+    assert_eq!(n, 0);
+    assert_eq!(app.metrics.tcp_connections_rejected.get(), 1);
+    // The first, silent past the idle timeout, is closed too.
+    let n = tokio::time::timeout(crate::helpers::DEADLINE, first.read(&mut buf))
+        .await
+        .expect("closed within the deadline")
+        .unwrap_or(0);
+    assert_eq!(n, 0);
+    wait_until("the idle connection to be counted closed", || async {
+        app.metrics.tcp_connections.get() == 0
+    })
+    .await;
     app.stop().await;
 }

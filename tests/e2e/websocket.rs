@@ -214,3 +214,27 @@ async fn a_client_that_falls_behind_the_fan_out_is_told_and_resynchronised() {
     assert!(next["vessels"].is_array());
     app.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clients_beyond_the_limit_are_refused_with_503() {
+    let app = spawn_app_with(|c| c.server.ws_max_clients = 1).await;
+    let mut first = app.ws("").await;
+    assert_eq!(
+        first.next_json().await.expect("snapshot")["type"],
+        "snapshot"
+    );
+    let url = format!("ws://{}/api/v1/stream", app.addrs.http);
+    match tokio_tungstenite::connect_async(url).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(response)) => {
+            assert_eq!(response.status().as_u16(), 503);
+        }
+        other => panic!("expected a 503 refusal, got {other:?}"),
+    }
+    let refused = app
+        .metrics
+        .ws_disconnects
+        .with_label_values(&["refused"])
+        .get();
+    assert_eq!(refused, 1);
+    app.stop().await;
+}
