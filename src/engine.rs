@@ -3,7 +3,7 @@
 //! status, and what each vessel last produced, with cheap snapshots of it all for
 //! the REST API and new WebSocket clients.
 //!
-//! One task owns an `Engine` (see `app`); nothing else mutates it, so nothing here
+//! One engine thread owns an `Engine` (see `app`); nothing else mutates it, so nothing here
 //! locks. Process time (`now_ns`) is an argument; data time is the hits' own.
 
 use std::collections::{BTreeMap, HashMap};
@@ -466,6 +466,28 @@ mod tests {
                 s.track.as_ref().map(|t| t.updates),
                 v.track.as_ref().map(|t| t.updates)
             );
+        }
+    }
+
+    #[test]
+    fn the_pure_modules_use_no_runtime_and_read_no_clock() {
+        let sources = [
+            ("engine.rs", include_str!("engine.rs")),
+            ("tracker.rs", include_str!("tracker.rs")),
+            ("sensor_status.rs", include_str!("sensor_status.rs")),
+            ("ingest/frame.rs", include_str!("ingest/frame.rs")),
+            ("publish/outbox.rs", include_str!("publish/outbox.rs")),
+            (
+                "publish/subscription.rs",
+                include_str!("publish/subscription.rs"),
+            ),
+        ];
+        let marker = ["#[cfg", "(test)]"].concat();
+        for (name, text) in sources {
+            let code = text.split(marker.as_str()).next().unwrap_or(text);
+            for banned in ["tokio", "Instant::now", "SystemTime", "std::net", "std::fs"] {
+                assert!(!code.contains(banned), "{name} uses {banned}");
+            }
         }
     }
 

@@ -23,7 +23,8 @@
 //!
 //! - [`tracker`]: per-vessel constant-velocity Kalman filter over fixes (pure).
 //! - [`sensor_status`]: per-sensor hit counts, rate, online/offline (pure).
-//! - [`engine`]: pipeline + tracker + sensor status, owned by one task (pure).
+//! - [`engine`]: pipeline + tracker + sensor status (pure); one per shard of the
+//!   emitters, each owned by one engine thread.
 //! - [`ingest`]: UDP and TCP sockets around [`wire`], bounded queue to the engine.
 //! - [`publish`]: REST, WebSocket stream, GeoJSON, OpenAPI; DTOs at the edge.
 //! - [`metrics`]: every metric name, one registry, served on its own port.
@@ -31,8 +32,10 @@
 //! - [`feed`]: the simulator as a live sensor network (UDP/TCP sender).
 //! - [`loadtest`]: the loopback ingest, latency and memory benchmarks.
 //!
-//! Invariant: only `ingest`, `publish`, `app`, `feed` and `loadtest` use tokio;
-//! `tracker`, `sensor_status` and `engine` take time as an argument.
+//! Invariant: only `ingest`, `publish`, `app`, `feed`, `loadtest` and `cli` (to
+//! start a runtime) use tokio; `tracker`, `sensor_status`, `engine`,
+//! `ingest::frame`, `publish::outbox` and `publish::subscription` are pure and take
+//! time as an argument (a test in `engine` checks it).
 //!
 //! # Architecture invariants
 //!
