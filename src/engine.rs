@@ -3,8 +3,9 @@
 //! status, and what each vessel last produced, with cheap snapshots of it all for
 //! the REST API and new WebSocket clients.
 //!
-//! One engine thread owns an `Engine` (see `app`); nothing else mutates it, so nothing here
-//! locks. Process time (`now_ns`) is an argument; data time is the hits' own.
+//! One engine thread owns an `Engine` (see `app`); nothing else mutates it, so
+//! nothing here locks. Process time (`now_ns`) is an argument; data time is the
+//! hits' own.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
