@@ -9,8 +9,6 @@
 //! accepts nothing for `ws_max_stall`, or lets too many vessels pile up, is
 //! disconnected. A second task only writes to the socket.
 
-use std::sync::Arc;
-
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::extract::{Query, State};
 use axum::response::{IntoResponse, Response};
@@ -219,11 +217,4 @@ fn close(to_writer: &mpsc::Sender<Message>, code: u16, reason: &'static str) {
     // When the writer's queue is full the client is not reading, so a close frame
     // could not reach it either; the connection is then just dropped.
     let _ = to_writer.try_send(Message::Close(Some(frame)));
-}
-
-/// Used by the engine side: whether anybody listens (serialisation is skipped
-/// otherwise).
-#[must_use]
-pub fn has_listeners(events: &tokio::sync::broadcast::Sender<Arc<super::StreamEvent>>) -> bool {
-    events.receiver_count() > 0
 }
