@@ -702,12 +702,17 @@ impl ServerConfig {
         check_positive("server.tcp_idle_timeout_s", raw.tcp_idle_timeout_s)?;
         check_positive("server.sensor_offline_after_s", raw.sensor_offline_after_s)?;
         check_positive("server.max_clock_ahead_s", raw.max_clock_ahead_s)?;
-        if raw.snapshot_interval_ms == 0 {
-            return Err(ConfigError::OutOfRange {
-                key: "server.snapshot_interval_ms",
-                requirement: "at least 1",
-                value: 0.0,
-            });
+        for (key, value) in [
+            ("server.snapshot_interval_ms", raw.snapshot_interval_ms),
+            ("server.ws_max_stall_ms", raw.ws_max_stall_ms),
+        ] {
+            if value == 0 {
+                return Err(ConfigError::OutOfRange {
+                    key,
+                    requirement: "at least 1",
+                    value: 0.0,
+                });
+            }
         }
         Ok(Self {
             udp_addr: raw.udp_addr,

@@ -97,7 +97,8 @@ async fn client(socket: WebSocket, mut filter: Filter, state: &AppState) -> &'st
     let mut outbox: Outbox<Key, Utf8Bytes> = Outbox::new(server.ws_max_pending_messages);
     queue_snapshot(&mut outbox, state, &filter);
     let dropped = &state.metrics.ws_dropped_messages;
-    let mut stall_check = tokio::time::interval(server.ws_max_stall / 4);
+    let mut stall_check =
+        tokio::time::interval((server.ws_max_stall / 4).max(std::time::Duration::from_millis(1)));
     let end = loop {
         tokio::select! {
             biased;
