@@ -613,7 +613,7 @@ impl Default for RawServer {
             ws_max_clients: 64,
             ws_broadcast_capacity: 16_384,
             ws_send_queue_messages: 16,
-            ws_max_pending_messages: 4096,
+            ws_max_pending_messages: 65_536,
             ws_max_stall_ms: 10_000,
             sensor_offline_after_s: 30.0,
             snapshot_interval_ms: 500,
