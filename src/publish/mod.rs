@@ -1,0 +1,248 @@
+//! The publishing edge: REST (`rest`), the WebSocket stream (`ws`), the JSON and
+//! GeoJSON views (`dto`), per-client subscription and coalescing logic
+//! (`subscription`, `outbox`, both pure), and the OpenAPI document.
+//!
+//! [`app`] builds the router from an [`AppState`], so handlers are tested without
+//! a server; [`metrics_app`] is the separate metrics port.
+
+pub mod dto;
+pub mod error;
+pub mod outbox;
+pub mod rest;
+pub mod subscription;
+pub mod ws;
+
+use std::sync::Arc;
+
+use axum::extract::ws::Utf8Bytes;
+use axum::extract::DefaultBodyLimit;
+use axum::routing::{get, post};
+use axum::Router;
+use tokio::sync::{broadcast, watch, Semaphore};
+use tokio_util::sync::CancellationToken;
+
+use crate::app::Clock;
+use crate::engine::Snapshot;
+use crate::ingest::HitSender;
+use crate::metrics::Metrics;
+use crate::model::EmitterId;
+use dto::Views;
+
+/// The OpenAPI 3.1 document of the HTTP API, maintained by hand beside the routes
+/// (a test checks that both list the same operations).
+pub const OPENAPI_JSON: &str = include_str!("openapi.json");
+
+/// Every operation [`app`] serves, as (method, path).
+pub const ROUTES: &[(&str, &str)] = &[
+    ("get", "/healthz"),
+    ("get", "/readyz"),
+    ("get", "/api/v1/openapi.json"),
+    ("get", "/api/v1/vessels"),
+    ("get", "/api/v1/vessels.geojson"),
+    ("get", "/api/v1/vessels/{emitter}"),
+    ("get", "/api/v1/vessels/{emitter}/track"),
+    ("get", "/api/v1/sensors"),
+    ("get", "/api/v1/sensors.geojson"),
+    ("post", "/api/v1/hits"),
+    ("get", "/api/v1/stream"),
+];
+
+/// What a stream message is about; with the emitter, the key under which a slow
+/// client's messages coalesce.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EventKind {
+    Fix,
+    Track,
+    NoFix,
+    Expired,
+    Snapshot,
+}
+
+/// One message for the stream, serialised once and shared by every client.
+#[derive(Debug, Clone)]
+pub struct StreamEvent {
+    pub kind: EventKind,
+    pub emitter: EmitterId,
+    /// The vessel's best known (lat, lon), degrees, for bounding-box filters.
+    pub position_deg: Option<(f64, f64)>,
+    pub json: Utf8Bytes,
+}
+
+/// The latest snapshot of each engine shard.
+#[derive(Debug, Clone)]
+pub struct Snapshots {
+    shards: Vec<watch::Receiver<Arc<Snapshot>>>,
+}
+
+impl Snapshots {
+    #[must_use]
+    pub fn new(shards: Vec<watch::Receiver<Arc<Snapshot>>>) -> Self {
+        Self { shards }
+    }
+
+    /// The shards' latest snapshots as one.
+    #[must_use]
+    pub fn latest(&self) -> Arc<Snapshot> {
+        let parts: Vec<Arc<Snapshot>> = self.shards.iter().map(|r| r.borrow().clone()).collect();
+        crate::engine::merge(&parts)
+    }
+
+    /// Whether every engine task still runs.
+    #[must_use]
+    pub fn engines_alive(&self) -> bool {
+        self.shards.iter().all(|r| r.has_changed().is_ok())
+    }
+}
+
+/// What every handler shares.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    pub views: Views,
+    pub metrics: Metrics,
+    /// The engines' latest snapshots.
+    pub snapshots: Snapshots,
+    /// The fan-out of stream messages.
+    pub events: broadcast::Sender<Arc<StreamEvent>>,
+    /// The queue into the engine, for `POST /api/v1/hits`.
+    pub hits: HitSender,
+    pub shutdown: CancellationToken,
+    /// One permit per WebSocket client allowed.
+    pub ws_slots: Arc<Semaphore>,
+    pub clock: Clock,
+}
+
+/// The HTTP API.
+pub fn app(state: AppState) -> Router {
+    let body_limit = state.views.config().server.http_max_body_bytes;
+    Router::new()
+        .route("/healthz", get(rest::healthz))
+        .route("/readyz", get(rest::readyz))
+        .route("/api/v1/openapi.json", get(rest::openapi))
+        .route("/api/v1/vessels", get(rest::vessels))
+        .route("/api/v1/vessels.geojson", get(rest::vessels_geojson))
+        .route("/api/v1/vessels/{emitter}", get(rest::vessel))
+        .route("/api/v1/vessels/{emitter}/track", get(rest::vessel_track))
+        .route("/api/v1/sensors", get(rest::sensors))
+        .route("/api/v1/sensors.geojson", get(rest::sensors_geojson))
+        .route("/api/v1/hits", post(rest::post_hits))
+        .route("/api/v1/stream", get(ws::stream))
+        .layer(DefaultBodyLimit::max(body_limit))
+        .with_state(state)
+}
+
+/// The metrics port: `GET /metrics` in the Prometheus text format.
+pub fn metrics_app(metrics: Metrics) -> Router {
+    Router::new().route(
+        "/metrics",
+        get(move || {
+            let metrics = metrics.clone();
+            async move {
+                (
+                    [(
+                        axum::http::header::CONTENT_TYPE,
+                        "text/plain; version=0.0.4; charset=utf-8",
+                    )],
+                    metrics.render(),
+                )
+            }
+        }),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::engine::Engine;
+    use crate::ingest::IngestHit;
+    use crate::sim::Scenario;
+    use axum::body::Body;
+    use axum::http::{Request, StatusCode};
+    use tokio::sync::mpsc;
+    use tower::ServiceExt;
+
+    /// A state whose snapshot holds a minute of Rhine traffic, and the receiving
+    /// end of its hit queue.
+    type Held = (mpsc::Receiver<IngestHit>, watch::Sender<Arc<Snapshot>>);
+
+    fn state() -> (AppState, Held, Arc<Config>) {
+        let mut scenario = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
+        scenario.simulation.duration_s = 60.0;
+        let config = Arc::new(scenario.config.clone());
+        let mut engine = Engine::new(config.clone());
+        for h in scenario.run().hits {
+            engine.push(&h, 0, i64::MAX);
+        }
+        let (snapshot_tx, snapshot) = watch::channel(Arc::new(engine.snapshot(0)));
+        let (hits, mut rx) = HitSender::channels(1, 16);
+        let rx = rx.remove(0);
+        let state = AppState {
+            views: Views::new(config.clone()),
+            metrics: Metrics::new().expect("metrics"),
+            snapshots: Snapshots::new(vec![snapshot]),
+            events: broadcast::channel(4).0,
+            hits,
+            shutdown: CancellationToken::new(),
+            ws_slots: Arc::new(Semaphore::new(1)),
+            clock: Clock::new(),
+        };
+        (state, (rx, snapshot_tx), config)
+    }
+
+    async fn call(state: AppState, request: Request<Body>) -> (StatusCode, serde_json::Value) {
+        let response = app(state).oneshot(request).await.expect("infallible");
+        let status = response.status();
+        let bytes = axum::body::to_bytes(response.into_body(), 1 << 20)
+            .await
+            .expect("body");
+        (status, serde_json::from_slice(&bytes).unwrap_or_default())
+    }
+
+    #[tokio::test]
+    async fn vessels_are_listed_from_the_snapshot_without_a_server() {
+        let (state, _held, _) = state();
+        let request = Request::get("/api/v1/vessels")
+            .body(Body::empty())
+            .expect("request");
+        let (status, body) = call(state, request).await;
+        assert_eq!(status, StatusCode::OK);
+        let vessels = body["vessels"].as_array().expect("vessels");
+        assert_eq!(vessels.len(), 3);
+        assert!(vessels.iter().all(|v| v["track"]["type"] == "track"));
+    }
+
+    #[tokio::test]
+    async fn an_upload_queues_good_lines_and_counts_bad_ones() {
+        let (state, (mut rx, _snapshots), config) = state();
+        let id = &config.network.ids[0];
+        let body = format!(
+            "{{\"sensor\":\"{id}\",\"emitter\":\"E-1\",\"t_ns\":1}}\nbad\n{{\"sensor\":\"{id}\",\"emitter\":\"E-1\",\"t_ns\":2}}\n"
+        );
+        let request = Request::post("/api/v1/hits")
+            .body(Body::from(body))
+            .expect("request");
+        let (status, reply) = call(state, request).await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(reply["accepted"], 2);
+        assert_eq!(reply["rejected_by_reason"]["malformed"], 1);
+        assert_eq!(rx.recv().await.map(|h| h.hit.t_ns), Some(1));
+        assert_eq!(rx.recv().await.map(|h| h.hit.t_ns), Some(2));
+    }
+
+    #[tokio::test]
+    async fn readiness_ends_with_shutdown() {
+        let (state, _held, _) = state();
+        let token = state.shutdown.clone();
+        let ready = Request::get("/readyz")
+            .body(Body::empty())
+            .expect("request");
+        let response = app(state.clone()).oneshot(ready).await.expect("infallible");
+        assert_eq!(response.status(), StatusCode::OK);
+        token.cancel();
+        let ready = Request::get("/readyz")
+            .body(Body::empty())
+            .expect("request");
+        let response = app(state).oneshot(ready).await.expect("infallible");
+        assert_eq!(response.status(), StatusCode::SERVICE_UNAVAILABLE);
+    }
+}
