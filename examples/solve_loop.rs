@@ -14,55 +14,12 @@
 
 use std::hint::black_box;
 
-use beamfix::config::{Config, Method};
-use beamfix::model::EmitterId;
-use beamfix::pipeline::{Fix, Output, Pipeline};
+use beamfix::evaluate;
 use beamfix::sim::track::Track;
-use beamfix::sim::{Scenario, Simulation, Vessel};
-use beamfix::solver::{paper, wls, Hint, Observation, RatePrior, Window};
+use beamfix::solver::{paper, wls, Hint, RatePrior, Window};
 use nalgebra::Vector2;
 
 const ITERATIONS: usize = 20_000;
-
-/// A steady-state window of a vessel on `track` and the fix the pipeline made.
-fn steady_window(track: Track) -> (Config, Vec<Observation>, Fix) {
-    let config = Config::embedded_default().expect("embedded config");
-    let n = config.network.len();
-    let sc = Scenario {
-        simulation: Simulation {
-            start_ns: 1_700_000_000_000_000_000,
-            duration_s: 120.0,
-            seed: 11,
-            timing_sigma_s: vec![1e-4; n],
-            propagation_delay: true,
-            missed_detection_prob: 0.0,
-            spurious_rate_hz: 0.0,
-            clock_offsets_s: vec![0.0; n],
-        },
-        config: config.clone(),
-        vessels: vec![Vessel {
-            emitter: EmitterId::new("E-LOOP"),
-            name: String::new(),
-            period_s: 2.4,
-            period_jitter_s: 0.0,
-            track,
-            start_offset_s: 0.0,
-            waypoints_m: Vec::new(),
-            looped: false,
-        }],
-    };
-    let mut pipeline = Pipeline::new(config.clone(), Method::Wls);
-    let mut last = None;
-    for h in sc.run().hits {
-        if let Ok(Output::Fix(f)) = pipeline.push(&h) {
-            if pipeline.last_window().len() == 2 * n {
-                last = Some((pipeline.last_window().to_vec(), f));
-            }
-        }
-    }
-    let (obs, fix) = last.expect("a full window");
-    (config, obs, fix)
-}
 
 fn main() {
     let case = std::env::args()
@@ -81,7 +38,7 @@ fn main() {
     } else {
         Track::fixed(Vector2::new(60.0, -40.0), 0.4)
     };
-    let (config, obs, fix) = steady_window(track);
+    let (config, obs, fix) = evaluate::steady_window(track);
     let warm = case.ends_with("warm");
     let window = Window {
         obs: &obs,

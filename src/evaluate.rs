@@ -589,3 +589,28 @@ pub fn run_accuracy(args: &AccuracyArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// A steady-state window of a vessel on `track` in the embedded Rhine network
+/// (sigma_t = 100 us, no misses), the last with every sensor twice, and the fix
+/// the pipeline made from it: the input of the solver's speed benchmarks.
+///
+/// # Panics
+/// If two minutes of simulated hits give no full window (a track that leaves the
+/// network).
+#[must_use]
+pub fn steady_window(track: Track) -> (Config, Vec<Observation>, crate::pipeline::Fix) {
+    let config = Config::embedded_default().expect("embedded config");
+    let n = config.network.len();
+    let sc = scenario_for(&config, vec![vessel(track)], 120.0, 11, 1e-4);
+    let mut pipeline = Pipeline::new(config.clone(), Method::Wls);
+    let mut last = None;
+    for h in sc.run().hits {
+        if let Ok(Output::Fix(f)) = pipeline.push(&h) {
+            if pipeline.last_window().len() == 2 * n {
+                last = Some((pipeline.last_window().to_vec(), f));
+            }
+        }
+    }
+    let (obs, fix) = last.expect("a full window");
+    (config, obs, fix)
+}
