@@ -325,24 +325,9 @@ impl PhasedPass {
             pass.g[i] = g;
             pass.w[i] = 1.0 / (o.sigma_s * o.sigma_s);
         }
-        let r0 = &pass.r0[..pass.len];
-        // Residuals wrap at the period: average their offsets from the first one.
-        let reference = r0[0];
-        let mean_offset = r0
-            .iter()
-            .map(|r| wrap_centered(r - reference, p))
-            .sum::<f64>()
-            / r0.len() as f64;
-        let tn = wrap_centered(reference + mean_offset, p);
+        let (tn, cost) = best_phase(&pass.r0[..pass.len], &pass.w[..pass.len], p);
         pass.theta[ITN] = tn;
-        pass.cost = r0
-            .iter()
-            .zip(&pass.w[..pass.len])
-            .map(|(r, w)| {
-                let e = wrap_centered(r - tn, p);
-                w * e * e
-            })
-            .sum();
+        pass.cost = cost;
         Some(pass)
     }
 
@@ -369,42 +354,33 @@ impl PhasedPass {
 fn phase_and_cost(obs: &[Observation], theta: &Vec6) -> (f64, f64) {
     let mut th = *theta;
     th[ITN] = 0.0;
-    let p = th[IP];
-    let mut r0 = [0.0f64; 64];
-    if obs.is_empty() || obs.len() > r0.len() {
-        // Windows are far smaller; this only keeps the function total.
-        let tn = obs.first().map_or(0.0, |o| residual_and_gradient(o, &th).0);
-        th[ITN] = tn;
-        let (cost, _, _) = evaluate(
-            obs,
-            &[],
-            &th,
-            Model {
-                motion: FitMotion::Static,
-                period_known: true,
-                rate_prior: None,
-            },
-        );
-        return (wrap_centered(tn, p), cost);
-    }
-    for (slot, o) in r0.iter_mut().zip(obs) {
-        *slot = residual_and_gradient(o, &th).0;
-    }
-    let r0 = &r0[..obs.len()];
-    // Residuals wrap at the period: average their offsets from the first one.
-    let reference = r0[0];
+    let r0: Vec<f64> = obs
+        .iter()
+        .map(|o| residual_and_gradient(o, &th).0)
+        .collect();
+    let w: Vec<f64> = obs.iter().map(|o| 1.0 / (o.sigma_s * o.sigma_s)).collect();
+    best_phase(&r0, &w, th[IP])
+}
+
+/// The beam-north instant (centred on zero) that best fits residuals taken at
+/// `t_N = 0`, and the weighted cost there. Residuals wrap at the period, so their
+/// mean is taken as offsets from the first one.
+fn best_phase(r0: &[f64], w: &[f64], p: f64) -> (f64, f64) {
+    let Some(&reference) = r0.first() else {
+        return (0.0, 0.0);
+    };
     let mean_offset = r0
         .iter()
         .map(|r| wrap_centered(r - reference, p))
         .sum::<f64>()
         / r0.len() as f64;
     let tn = wrap_centered(reference + mean_offset, p);
-    let cost = obs
+    let cost = r0
         .iter()
-        .zip(r0)
-        .map(|(o, r)| {
+        .zip(w)
+        .map(|(r, w)| {
             let e = wrap_centered(r - tn, p);
-            e * e / (o.sigma_s * o.sigma_s)
+            w * e * e
         })
         .sum();
     (tn, cost)
