@@ -9,6 +9,9 @@
 //! accepts nothing for `ws_max_stall`, or lets too many vessels pile up, is
 //! disconnected. A second task only writes to the socket.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::extract::{Query, State};
 use axum::response::{IntoResponse, Response};
@@ -78,9 +81,24 @@ async fn client(socket: WebSocket, mut filter: Filter, state: &AppState) -> &'st
     let mut events = state.events.subscribe();
     let (mut sink, mut incoming) = socket.split();
     let (to_writer, mut writer_rx) = mpsc::channel::<Message>(server.ws_send_queue_messages);
+    // When the writer's current socket write began (ns after `base`, plus one),
+    // or zero when it is idle: a write that does not finish is a client that
+    // does not read, even when nothing else is pending for it.
+    let base = std::time::Instant::now();
+    let busy_since = Arc::new(AtomicU64::new(0));
+    let busy = busy_since.clone();
     let writer = tokio::spawn(async move {
+        let mark = |on: bool| {
+            let v = if on {
+                u64::try_from(base.elapsed().as_nanos()).unwrap_or(u64::MAX - 1) + 1
+            } else {
+                0
+            };
+            busy.store(v, Ordering::Relaxed);
+        };
         while let Some(msg) = writer_rx.recv().await {
             let closing = matches!(msg, Message::Close(_));
+            mark(true);
             // Feed without flushing while more is queued: one flush per burst.
             if sink.feed(msg).await.is_err() {
                 return;
@@ -88,6 +106,7 @@ async fn client(socket: WebSocket, mut filter: Filter, state: &AppState) -> &'st
             if (writer_rx.is_empty() || closing) && sink.flush().await.is_err() {
                 return;
             }
+            mark(false);
             if closing {
                 return;
             }
@@ -174,7 +193,11 @@ async fn client(socket: WebSocket, mut filter: Filter, state: &AppState) -> &'st
                 Some(Ok(_)) => {}
             },
             _ = stall_check.tick() => {
-                if outbox.is_stalled(Instant::now().into_std(), server.ws_max_stall) {
+                let writing_since = busy_since.load(Ordering::Relaxed);
+                let write_stuck = writing_since != 0
+                    && base.elapsed().as_nanos().saturating_sub(u128::from(writing_since - 1))
+                        >= server.ws_max_stall.as_nanos();
+                if write_stuck || outbox.is_stalled(Instant::now().into_std(), server.ws_max_stall) {
                     dropped
                         .with_label_values(&["disconnected"])
                         .inc_by(outbox.len() as u64);
