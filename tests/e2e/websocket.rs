@@ -125,7 +125,7 @@ async fn a_client_that_stops_reading_is_dropped_and_stalls_nobody() {
     });
 
     // Far more stream traffic than the slow client's socket buffers can hold.
-    let traffic = rhine(1800.0);
+    let traffic = rhine(7200.0);
     let sent = send_paced(&app, &traffic.hits, |_| Via::Udp).await;
     assert_eq!(
         sent.udp,
