@@ -313,7 +313,6 @@ mod tests {
         let config: Config = sc.config.clone();
         let mut pipeline = Pipeline::new(config.clone(), config.solver.method);
         let mut checked = 0;
-        let mut with_exclusions = 0;
         for h in sc.run().hits.iter().take(3000) {
             if let Ok(Output::Fix(fix)) = pipeline.push(h) {
                 let rec = FixRecord::new(&fix, &config.network);
@@ -326,10 +325,8 @@ mod tests {
                     String::from_utf8_lossy(&generic)
                 );
                 checked += 1;
-                with_exclusions += usize::from(!rec.excluded.is_empty());
             }
         }
         assert!(checked > 1000, "{checked}");
-        let _ = with_exclusions;
     }
 }

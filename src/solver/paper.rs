@@ -47,19 +47,27 @@ pub struct Circle {
     pub radius_m: f64,
 }
 
+/// The chord from `a` to `b` and its length, when the swept angle `alpha` can
+/// make a circle on it (not near 0 or pi) and the sensors are distinct.
+fn usable_chord(a: Vector2<f64>, b: Vector2<f64>, alpha: f64) -> Option<(Vector2<f64>, f64)> {
+    let chord = b - a;
+    let d = chord.norm();
+    (is_proper_angle(alpha, MIN_ANGLE_RAD) && d > 0.0).then_some((chord, d))
+}
+
+/// Unit vectors along the radial line (centre to fix) and the tangent at `v`.
+fn radial_and_tangent(circle: &Circle, v: Vector2<f64>) -> (Vector2<f64>, Vector2<f64>) {
+    let radial = v - circle.centre_m;
+    let n = radial / radial.norm();
+    (n, Vector2::new(-n.y, n.x))
+}
+
 /// The circumambient circle of sensors `a` and `b` for the oriented swept angle
 /// `alpha` in (0, 2 pi): the vessel lies on it, to the right of the chord a -> b
 /// when `alpha < pi` and to the left otherwise.
 #[must_use]
 pub fn circle(a: Vector2<f64>, b: Vector2<f64>, alpha: f64) -> Option<Circle> {
-    if !is_proper_angle(alpha, MIN_ANGLE_RAD) {
-        return None;
-    }
-    let chord = b - a;
-    let d = chord.norm();
-    if d <= 0.0 {
-        return None;
-    }
+    let (chord, d) = usable_chord(a, b, alpha)?;
     let right = Vector2::new(chord.y, -chord.x) / d;
     let (s, c) = alpha.sin_cos();
     let centre = 0.5 * (a + b) + (0.5 * d * c / s) * right;
@@ -103,9 +111,7 @@ pub fn pair_covariance(
 ) -> Matrix2<f64> {
     let d = (b - a).norm();
     let delta_n = (a - v).norm() * (b - v).norm() / d * TAU * sigma_tau_s / period_s;
-    let radial = v - circle.centre_m;
-    let n = radial / radial.norm();
-    let t = Vector2::new(-n.y, n.x);
+    let (n, t) = radial_and_tangent(circle, v);
     delta_n * delta_n * n * n.transpose() + circle.radius_m * circle.radius_m * t * t.transpose()
 }
 
@@ -114,14 +120,7 @@ pub fn pair_covariance(
 /// mirror circle here).
 #[must_use]
 pub fn circle_as_printed(a: Vector2<f64>, b: Vector2<f64>, alpha: f64) -> Option<Circle> {
-    if !is_proper_angle(alpha, MIN_ANGLE_RAD) {
-        return None;
-    }
-    let chord = b - a;
-    let d = chord.norm();
-    if d <= 0.0 {
-        return None;
-    }
+    let (chord, d) = usable_chord(a, b, alpha)?;
     let (s, c) = alpha.sin_cos();
     let r = d / (2.0 * s.abs());
     let rotated = Vector2::new(s * chord.x - c * chord.y, c * chord.x + s * chord.y);
@@ -147,9 +146,7 @@ pub fn pair_covariance_as_printed(
     let alpha = 2.0 * (0.5 * d / circle.radius_m).clamp(-1.0, 1.0).asin();
     let x = 2.0 * alpha; // the printed 4 pi tau / P
     let dr = (d / period_s) * TAU * x.sin().abs() / (2.0 - 2.0 * x.cos()).powf(1.5) * sigma_tau_s;
-    let radial = v - circle.centre_m;
-    let n = radial / radial.norm();
-    let t = Vector2::new(-n.y, n.x);
+    let (n, t) = radial_and_tangent(circle, v);
     circle.radius_m * circle.radius_m * n * n.transpose() + dr * dr * t * t.transpose()
 }
 
