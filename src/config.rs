@@ -14,6 +14,9 @@ use crate::geo::{GeoError, UtmFrame};
 use crate::model::SensorIndex;
 use crate::solver::geometry::Chi2Table;
 
+pub mod dashboard;
+pub use dashboard::DashboardConfig;
+
 /// The default configuration compiled into the binary: the Rhine scenario, so that
 /// `beamfix demo` and the tests run without any file.
 pub const EMBEDDED_DEFAULT: &str = include_str!("../config/scenarios/rhine.toml");
@@ -55,6 +58,8 @@ pub enum ConfigError {
     Frame(#[from] GeoError),
     #[error("environment variable {name}: {reason}")]
     Env { name: String, reason: &'static str },
+    #[error("{key} must not be empty")]
+    Empty { key: &'static str },
 }
 
 // ---------------------------------------------------------------------------
@@ -466,6 +471,8 @@ pub struct Config {
     pub server: ServerConfig,
     /// The per-vessel motion filter (`[tracking]`).
     pub tracking: TrackingConfig,
+    /// The operator page (`[dashboard]`).
+    pub dashboard: DashboardConfig,
 }
 
 fn check_positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
@@ -519,10 +526,15 @@ impl Config {
             Some(v) => v.try_into()?,
             None => RawTracking::default(),
         };
+        let raw_dashboard: dashboard::RawDashboard = match table.remove("dashboard") {
+            Some(v) => v.try_into()?,
+            None => dashboard::RawDashboard::default(),
+        };
         let raw: RawConfig = toml::Value::Table(table).try_into()?;
         let mut config = Self::validate(raw)?;
         config.server = ServerConfig::validate(&raw_server)?;
         config.tracking = TrackingConfig::validate(&raw_tracking)?;
+        config.dashboard = DashboardConfig::validate(&raw_dashboard)?;
         Ok(config)
     }
 
@@ -592,6 +604,7 @@ impl Config {
             ),
             server: ServerConfig::validate(&RawServer::default())?,
             tracking: TrackingConfig::validate(&RawTracking::default())?,
+            dashboard: DashboardConfig::default(),
         })
     }
 }

@@ -88,6 +88,10 @@ pub struct SensorRecord<'a> {
     pub last_hit_age_s: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub last_hit_t_ns: Option<i64>,
+    /// The sensor's UTM position, as tracks and fixes give theirs.
+    pub utm_zone: &'a str,
+    pub easting_m: f64,
+    pub northing_m: f64,
 }
 
 /// One point of a vessel's recent track.
@@ -124,6 +128,12 @@ impl Views {
     #[must_use]
     pub fn config(&self) -> &Arc<Config> {
         &self.config
+    }
+
+    /// The UTM zone label of every `easting_m`/`northing_m` published.
+    #[must_use]
+    pub fn utm_zone(&self) -> &str {
+        &self.utm_zone
     }
 
     /// (lat, lon) degrees of a local plane position, if it has one.
@@ -277,6 +287,7 @@ impl Views {
             .iter()
             .map(|s| {
                 let (lat, lon) = net.lat_lon_deg[s.sensor.get()];
+                let utm = net.to_utm(net.position(s.sensor));
                 SensorRecord {
                     id: net.id(s.sensor),
                     lat,
@@ -286,6 +297,9 @@ impl Views {
                     rate_hz: s.rate_hz,
                     last_hit_age_s: s.last_received_age_ns.map(|a| a as f64 / NS_PER_S),
                     last_hit_t_ns: s.last_hit_t_ns,
+                    utm_zone: &self.utm_zone,
+                    easting_m: utm.x,
+                    northing_m: utm.y,
                 }
             })
             .collect()

@@ -1,13 +1,16 @@
 //! The publishing edge: REST (`rest`), the WebSocket stream (`ws`), the JSON and
 //! GeoJSON views (`dto`), per-client subscription and coalescing logic
-//! (`subscription`, `outbox`, both pure), and the OpenAPI document.
+//! (`subscription`, `outbox`, both pure), the OpenAPI document, and the operator
+//! dashboard (`dashboard`, with its overlay projected by the pure `overlay`).
 //!
 //! [`app`] builds the router from an [`AppState`], so handlers are tested without
 //! a server; [`metrics_app`] is the separate metrics port.
 
+pub mod dashboard;
 pub mod dto;
 pub mod error;
 pub mod outbox;
+pub mod overlay;
 pub mod rest;
 pub mod subscription;
 pub mod ws;
@@ -45,6 +48,10 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("get", "/api/v1/sensors.geojson"),
     ("post", "/api/v1/hits"),
     ("get", "/api/v1/stream"),
+    ("get", "/"),
+    ("get", "/dashboard/app.js"),
+    ("get", "/dashboard/style.css"),
+    ("get", "/api/v1/overlay.json"),
 ];
 
 /// What a stream message is about; with the emitter, the key under which a slow
@@ -126,6 +133,10 @@ pub fn app(state: AppState) -> Router {
         .route("/api/v1/sensors.geojson", get(rest::sensors_geojson))
         .route("/api/v1/hits", post(rest::post_hits))
         .route("/api/v1/stream", get(ws::stream))
+        .route("/", get(dashboard::index))
+        .route("/dashboard/app.js", get(dashboard::app_js))
+        .route("/dashboard/style.css", get(dashboard::style_css))
+        .route("/api/v1/overlay.json", get(dashboard::overlay))
         .layer(DefaultBodyLimit::max(body_limit))
         .with_state(state)
 }
