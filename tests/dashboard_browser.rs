@@ -18,7 +18,6 @@ use std::time::Duration;
 
 use base64::Engine as _;
 use serde_json::{json, Value};
-use tokio::sync::oneshot;
 
 /// Longest any single wait may take before the test fails.
 const DEADLINE: Duration = Duration::from_secs(90);
@@ -134,10 +133,8 @@ impl Browser {
 
     /// The page's own summary of what it has and what it drew.
     async fn summary(&self) -> Value {
-        self.script(
-            "return window.beamfixDashboard ? window.beamfixDashboard.summary() : null",
-        )
-        .await
+        self.script("return window.beamfixDashboard ? window.beamfixDashboard.summary() : null")
+            .await
     }
 
     /// Polls the page's summary until `check` holds, failing after [`DEADLINE`].
@@ -157,7 +154,12 @@ impl Browser {
     }
 }
 
-async fn call(http: &reqwest::Client, method: reqwest::Method, url: &str, body: Option<Value>) -> Value {
+async fn call(
+    http: &reqwest::Client,
+    method: reqwest::Method,
+    url: &str,
+    body: Option<Value>,
+) -> Value {
     let mut request = http.request(method.clone(), url);
     if let Some(body) = body {
         request = request
@@ -193,8 +195,19 @@ fn number(v: &Value, pointer: &str) -> f64 {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_them() {
     let required = std::env::var("BEAMFIX_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
-    let chromium = find_binary("BEAMFIX_CHROMIUM", &["/usr/bin/chromium", "chromium", "chromium-browser", "google-chrome"]);
-    let driver = find_binary("BEAMFIX_CHROMEDRIVER", &["/usr/bin/chromedriver", "chromedriver"]);
+    let chromium = find_binary(
+        "BEAMFIX_CHROMIUM",
+        &[
+            "/usr/bin/chromium",
+            "chromium",
+            "chromium-browser",
+            "google-chrome",
+        ],
+    );
+    let driver = find_binary(
+        "BEAMFIX_CHROMEDRIVER",
+        &["/usr/bin/chromedriver", "chromedriver"],
+    );
     let (Some(chromium), Some(driver)) = (chromium, driver) else {
         assert!(
             !required,
@@ -227,42 +240,63 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
     let deadline = tokio::time::Instant::now() + DEADLINE;
     loop {
         let ready = match http.get(format!("{base}/status")).send().await {
-            Ok(r) => r.text().await.unwrap_or_default().contains("\"ready\":true"),
+            Ok(r) => r
+                .text()
+                .await
+                .unwrap_or_default()
+                .contains("\"ready\":true"),
             Err(_) => false,
         };
         if ready {
             break;
         }
-        assert!(tokio::time::Instant::now() < deadline, "chromedriver did not start");
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "chromedriver did not start"
+        );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 
-    let profile = std::env::temp_dir().join(format!("beamfix-chromium-{}-{port}", std::process::id()));
+    let profile =
+        std::env::temp_dir().join(format!("beamfix-chromium-{}-{port}", std::process::id()));
     let mut args: Vec<String> = CHROMIUM_FLAGS.iter().map(|s| (*s).to_owned()).collect();
     args.push(format!("--user-data-dir={}", profile.display()));
     let capabilities = json!({"capabilities": {"alwaysMatch": {
         "browserName": "chrome",
         "goog:chromeOptions": {"binary": chromium, "args": args},
     }}});
-    let created = call(&http, reqwest::Method::POST, &format!("{base}/session"), Some(capabilities)).await;
+    let created = call(
+        &http,
+        reqwest::Method::POST,
+        &format!("{base}/session"),
+        Some(capabilities),
+    )
+    .await;
     let session = created["value"]["sessionId"]
         .as_str()
         .expect("a session id")
         .to_owned();
-    let browser = Browser { http: http.clone(), base: base.clone(), session };
+    let browser = Browser {
+        http: http.clone(),
+        base: base.clone(),
+        session,
+    };
     browser
         .call(reqwest::Method::POST, "/url", Some(json!({"url": page})))
         .await;
 
     // The demo's three vessels, each with its ellipse, and its six sensors.
     let first = browser
-        .wait_for("the demo's vessels, ellipses and sensors on the page", |s| {
-            s["connection"] == "live"
-                && number(s, "/drawn/vessels") >= 3.0
-                && number(s, "/drawn/ellipses") >= 3.0
-                && number(s, "/drawn/sensors") >= 6.0
-                && number(s, "/sensorsOnline") >= 1.0
-        })
+        .wait_for(
+            "the demo's vessels, ellipses and sensors on the page",
+            |s| {
+                s["connection"] == "live"
+                    && number(s, "/drawn/vessels") >= 3.0
+                    && number(s, "/drawn/ellipses") >= 3.0
+                    && number(s, "/drawn/sensors") >= 6.0
+                    && number(s, "/sensorsOnline") >= 1.0
+            },
+        )
         .await;
     let rest: Value = serde_json::from_str(
         &http
@@ -283,12 +317,17 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         .collect();
     for emitter in &listed {
         assert!(
-            first["emitters"].as_array().is_some_and(|e| e.iter().any(|x| x == emitter)),
+            first["emitters"]
+                .as_array()
+                .is_some_and(|e| e.iter().any(|x| x == emitter)),
             "{emitter} is served by REST but not on the page: {first}"
         );
     }
     assert_eq!(first["zone"], "32U", "{first}");
-    assert_eq!(first["overlay"], "none", "no overlay is configured: {first}");
+    assert_eq!(
+        first["overlay"], "none",
+        "no overlay is configured: {first}"
+    );
     // The coverage endpoint may or may not be in this build; the toggle must
     // know which.
     assert!(
@@ -325,30 +364,58 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         .await;
     let frames = number(&browser.summary().await, "/frames");
     browser
-        .wait_for("a frame with magnified ellipses", |s| number(s, "/frames") > frames + 1.0)
+        .wait_for("a frame with magnified ellipses", |s| {
+            number(s, "/frames") > frames + 1.0
+        })
         .await;
     let pixels = browser.script(PIXEL_COUNT_JS).await;
-    assert!(number(&pixels, "/vessel") > 20.0, "vessel markers on the canvas: {pixels}");
-    assert!(number(&pixels, "/ellipse") > 20.0, "ellipses on the canvas: {pixels}");
-    assert!(number(&pixels, "/sensorOk") > 20.0, "online sensors on the canvas: {pixels}");
+    assert!(
+        number(&pixels, "/vessel") > 20.0,
+        "vessel markers on the canvas: {pixels}"
+    );
+    assert!(
+        number(&pixels, "/ellipse") > 20.0,
+        "ellipses on the canvas: {pixels}"
+    );
+    assert!(
+        number(&pixels, "/sensorOk") > 20.0,
+        "online sensors on the canvas: {pixels}"
+    );
 
-    let shot = browser.call(reqwest::Method::GET, "/screenshot", None).await;
+    let shot = browser
+        .call(reqwest::Method::GET, "/screenshot", None)
+        .await;
     let png = base64::engine::general_purpose::STANDARD
         .decode(shot["value"].as_str().expect("base64 PNG"))
         .expect("valid base64");
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "a PNG");
-    let path = std::env::var_os("BEAMFIX_SCREENSHOT")
-        .map_or_else(|| Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard.png"), PathBuf::from);
+    let path = std::env::var_os("BEAMFIX_SCREENSHOT").map_or_else(
+        || Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard.png"),
+        PathBuf::from,
+    );
     std::fs::write(&path, &png).expect("write the screenshot");
-    eprintln!("dashboard screenshot: {} ({} bytes)", path.display(), png.len());
+    eprintln!(
+        "dashboard screenshot: {} ({} bytes)",
+        path.display(),
+        png.len()
+    );
 
     // The drawing cost with many vessels, for docs/dashboard.md (printed, not
     // asserted: it depends on the machine).
-    let bench = browser
-        .script("return window.beamfixDashboard.benchmark(500, 20)")
-        .await;
-    eprintln!("dashboard benchmark: {bench}");
-    assert_eq!(number(&bench, "/drawn/vessels"), 500.0, "{bench}");
+    for layers in [
+        "{}",
+        "{'show-tracks': false}",
+        "{'show-labels': false}",
+        "{'show-tracks': false, 'show-labels': false}",
+    ] {
+        let bench = browser
+            .script(&format!(
+                "return window.beamfixDashboard.benchmark(500, 20, {layers})"
+            ))
+            .await;
+        eprintln!("dashboard benchmark: {bench}");
+        assert_eq!(number(&bench, "/drawn/vessels"), 500.0, "{bench}");
+    }
 
     let _ = http
         .delete(format!("{base}/session/{}", browser.session))

@@ -46,7 +46,9 @@
     snapshots: 0,
     selected: null,
     view: { cx: 0, cy: 0, scale: 0.5 }, // centre (UTM m) and pixels per metre
-    fitted: false,
+    // Until the operator pans or zooms, the view keeps the network and every
+    // vessel in sight.
+    userMoved: false,
     dirty: true,
     listDirty: true,
     frames: 0,
@@ -202,7 +204,7 @@
       const zone = body.sensors && body.sensors[0] && body.sensors[0].utm_zone;
       if (zone && !state.zone) setZone(zone);
       state.sensorsError = null;
-      if (!state.fitted && state.sensors.length) fit();
+      if (!state.userMoved && state.sensors.length) fit();
     } catch (e) {
       state.sensorsError = String(e.message || e);
     }
@@ -299,7 +301,6 @@
     state.view.cx = (e0 + e1) / 2;
     state.view.cy = (n0 + n1) / 2;
     state.view.scale = Math.min(canvas.width / ((e1 - e0) || span), canvas.height / ((n1 - n0) || span)) * 0.8;
-    state.fitted = true;
     state.dirty = true;
   }
 
@@ -310,6 +311,7 @@
     // Keep the world point under the cursor where it was.
     v.cx = e - (x - canvas.width / 2) / v.scale;
     v.cy = n + (y - canvas.height / 2) / v.scale;
+    state.userMoved = true;
     state.dirty = true;
   }
 
@@ -400,12 +402,19 @@
 
     // Recent tracks, one path for all: one stroke call however many vessels.
     if (options.tracks()) {
+      // Points closer than a pixel and a half to the last one drawn add
+      // nothing visible and are skipped.
+      const minStep = 1.5 * dpr;
       ctx.beginPath();
       for (const v of vessels) {
-        v.trail.forEach(([e, n], i) => {
+        let px = NaN, py = NaN;
+        for (const [e, n] of v.trail) {
           const [x, y] = toScreen(e, n);
-          if (i === 0) ctx.moveTo(x, y); else ctx.lineTo(x, y);
-        });
+          if (Number.isNaN(px)) ctx.moveTo(x, y);
+          else if (Math.abs(x - px) + Math.abs(y - py) < minStep) continue;
+          else ctx.lineTo(x, y);
+          px = x; py = y;
+        }
         if (v.trail.length) {
           const [x, y] = toScreen(v.e, v.n);
           ctx.lineTo(x, y);
@@ -437,17 +446,11 @@
     ctx.lineWidth = 1.5 * dpr;
     ctx.stroke();
 
-    // Vessels: a triangle along the course when under way, else a circle.
+    // Vessels: a triangle along the course when under way, else a circle; one
+    // path per colour (live, stale, selected), so hundreds cost a few calls.
     const labels = [];
-    for (const v of vessels) {
-      const [x, y] = toScreen(v.e, v.n);
-      if (!onScreen(x, y)) continue;
-      const stale = v.stale || vesselAgeS(v, now) > STALE_AFTER_S;
-      ctx.fillStyle = stale ? COLOURS.stale : COLOURS.vessel;
-      ctx.strokeStyle = v.emitter === state.selected ? COLOURS.selected : "#000";
-      ctx.lineWidth = (v.emitter === state.selected ? 2 : 1) * dpr;
-      ctx.beginPath();
-      const r = 6 * dpr;
+    const r = 6 * dpr;
+    const marker = (v, x, y) => {
       if (v.sog !== null && v.sog > 0.3 && v.cog !== null) {
         const c = v.cog * Math.PI / 180;
         const fx = Math.sin(c), fy = -Math.cos(c);
@@ -456,12 +459,30 @@
         ctx.lineTo(x - fx * r - fy * r * 0.8, y - fy * r + fx * r * 0.8);
         ctx.closePath();
       } else {
+        ctx.moveTo(x + r * 0.7, y);
         ctx.arc(x, y, r * 0.7, 0, 2 * Math.PI);
       }
-      ctx.fill();
-      ctx.stroke();
-      drawn.vessels += 1;
+    };
+    for (const v of vessels) {
+      const [x, y] = toScreen(v.e, v.n);
+      if (!onScreen(x, y)) continue;
+      const stale = v.stale || vesselAgeS(v, now) > STALE_AFTER_S;
       labels.push({ v, x, y, stale });
+    }
+    for (const [group, fill, outline, width] of [
+      [labels.filter((l) => !l.stale && l.v.emitter !== state.selected), COLOURS.vessel, "#000", 1],
+      [labels.filter((l) => l.stale && l.v.emitter !== state.selected), COLOURS.stale, "#000", 1],
+      [labels.filter((l) => l.v.emitter === state.selected), COLOURS.vessel, COLOURS.selected, 2],
+    ]) {
+      if (!group.length) continue;
+      ctx.beginPath();
+      for (const { v, x, y } of group) marker(v, x, y);
+      ctx.fillStyle = fill;
+      ctx.fill();
+      ctx.strokeStyle = outline;
+      ctx.lineWidth = width * dpr;
+      ctx.stroke();
+      drawn.vessels += group.length;
     }
 
     // Sensors on top: diamonds coloured by health.
@@ -512,10 +533,12 @@
     let count = 0;
     labels.sort((a, b) => (b.v.emitter === state.selected) - (a.v.emitter === state.selected));
     ctx.font = (11 * dpr) + "px system-ui, sans-serif";
+    // The overlap test uses an estimated box (the second line is about 30
+    // characters of about 6 px), so only labels that are drawn are measured.
+    const charW = 6 * dpr;
     for (const { v, x, y, stale } of labels) {
-      const lines = [v.emitter, describe(v, now)];
-      const width = Math.max(...lines.map((l) => ctx.measureText(l).width)) + 6 * dpr;
       const lx = x + 10 * dpr, ly = y - 8 * dpr;
+      const width = Math.max(v.emitter.length, 30) * charW;
       const cells = [];
       for (let cx = Math.floor(lx / cell); cx <= Math.floor((lx + width) / cell); cx++) {
         for (let cy = Math.floor(ly / cell); cy <= Math.floor((ly + 2 * lineH) / cell); cy++) {
@@ -524,8 +547,10 @@
       }
       if (v.emitter !== state.selected && cells.some((c) => used.has(c))) continue;
       cells.forEach((c) => used.add(c));
+      const lines = [v.emitter, describe(v, now)];
+      const boxW = Math.max(...lines.map((l) => ctx.measureText(l).width)) + 6 * dpr;
       ctx.fillStyle = "rgba(13,22,32,0.75)";
-      ctx.fillRect(lx - 3 * dpr, ly - lineH + 2 * dpr, width, 2 * lineH + 2 * dpr);
+      ctx.fillRect(lx - 3 * dpr, ly - lineH + 2 * dpr, boxW, 2 * lineH + 2 * dpr);
       ctx.fillStyle = stale ? "#8a98a6" : COLOURS.text;
       lines.forEach((l, i) => ctx.fillText(l, lx, ly + i * lineH));
       count += 1;
@@ -658,6 +683,7 @@
     state.view.cx -= dx * dpr / state.view.scale;
     state.view.cy += dy * dpr / state.view.scale;
     drag.x = ev.clientX; drag.y = ev.clientY;
+    state.userMoved = true;
     state.dirty = true;
   });
   canvas.addEventListener("pointerup", (ev) => {
@@ -673,7 +699,7 @@
   }, { passive: false });
   window.addEventListener("keydown", (ev) => {
     if (ev.target instanceof HTMLInputElement) return;
-    if (ev.key === "f" || ev.key === "F") fit();
+    if (ev.key === "f" || ev.key === "F") { state.userMoved = false; fit(); }
     if (ev.key === "+" || ev.key === "=") zoomAt(canvas.width / 2, canvas.height / 2, 1.5);
     if (ev.key === "-") zoomAt(canvas.width / 2, canvas.height / 2, 1 / 1.5);
   });
@@ -699,11 +725,11 @@
     if (!row) return;
     const v = state.vessels.get(row.dataset.emitter);
     state.selected = row.dataset.emitter;
-    if (v && v.e !== null) { state.view.cx = v.e; state.view.cy = v.n; }
+    if (v && v.e !== null) { state.view.cx = v.e; state.view.cy = v.n; state.userMoved = true; }
     state.dirty = true;
     state.listDirty = true;
   });
-  $("fit").addEventListener("click", () => fit());
+  $("fit").addEventListener("click", () => { state.userMoved = false; fit(); });
   $("filter").addEventListener("input", () => { state.listDirty = true; renderVesselTable(); });
   for (const id of ["show-tracks", "show-labels", "show-overlay", "show-coverage", "ellipse-scale"]) {
     $(id).addEventListener("change", () => { state.dirty = true; });
@@ -743,7 +769,12 @@
   // `frames` frames and returns the mean milliseconds per frame; the live
   // vessels are put back afterwards. For the dashboard's performance figure
   // (docs/dashboard.md).
-  function benchmark(n, frames) {
+  function benchmark(n, frames, layers) {
+    const saved = {};
+    for (const [id, on] of Object.entries(layers || {})) {
+      saved[id] = $(id).checked;
+      $(id).checked = on;
+    }
     const live = state.vessels;
     const fake = new Map();
     const e0 = state.view.cx, n0 = state.view.cy;
@@ -763,8 +794,9 @@
     const perFrame = (performance.now() - t0) / frames;
     const drawn = { ...state.drawn };
     state.vessels = live;
+    for (const [id, on] of Object.entries(saved)) $(id).checked = on;
     state.dirty = true;
-    return { vessels: n, frames, msPerFrame: perFrame, drawn };
+    return { vessels: n, frames, msPerFrame: perFrame, drawn, layers: layers || {} };
   }
 
   window.beamfixDashboard = { summary, benchmark, fit };

@@ -52,7 +52,8 @@ mod tests {
 
     #[test]
     fn the_overlay_path_is_read_from_the_file_and_the_environment() {
-        let text = format!("{EMBEDDED_DEFAULT}\n[dashboard]\noverlay_geojson_path = \"a.geojson\"\n");
+        let text =
+            format!("{EMBEDDED_DEFAULT}\n[dashboard]\noverlay_geojson_path = \"a.geojson\"\n");
         let c = Config::from_toml(&text).expect("valid");
         assert_eq!(
             c.dashboard.overlay_geojson_path.as_deref(),

@@ -45,7 +45,9 @@ pub fn project(text: &str, frame: &UtmFrame, utm_zone: &str) -> Result<Value, Ov
             .get("features")
             .and_then(Value::as_array)
             .cloned()
-            .ok_or_else(|| OverlayError::NotGeoJson("a FeatureCollection without features".into()))?,
+            .ok_or_else(|| {
+                OverlayError::NotGeoJson("a FeatureCollection without features".into())
+            })?,
         Some("Feature") => vec![doc],
         Some(_) => vec![json!({"type": "Feature", "geometry": doc, "properties": {}})],
         None => return Err(OverlayError::NotGeoJson("no \"type\" member".into())),
@@ -71,10 +73,9 @@ pub fn project(text: &str, frame: &UtmFrame, utm_zone: &str) -> Result<Value, Ov
 }
 
 fn project_geometry(g: &Value, frame: &UtmFrame, feature: usize) -> Result<Value, OverlayError> {
-    let kind = g
-        .get("type")
-        .and_then(Value::as_str)
-        .ok_or_else(|| OverlayError::NotGeoJson(format!("feature {feature}: geometry without type")))?;
+    let kind = g.get("type").and_then(Value::as_str).ok_or_else(|| {
+        OverlayError::NotGeoJson(format!("feature {feature}: geometry without type"))
+    })?;
     if kind == "GeometryCollection" {
         let parts = g
             .get("geometries")
@@ -192,13 +193,19 @@ mod tests {
             {"type":"Feature","properties":{},"geometry":{"type":"Point","coordinates":[8.38,49.21]}},
             {"type":"Feature","properties":{},"geometry":{"type":"LineString","coordinates":[[8.38,"north"]]}}]}"#;
         let err = project(text, &frame, "32U").expect_err("bad position");
-        assert!(matches!(err, OverlayError::BadPosition { feature: 1, .. }), "{err}");
+        assert!(
+            matches!(err, OverlayError::BadPosition { feature: 1, .. }),
+            "{err}"
+        );
         let err = project("[1, 2]", &frame, "32U").expect_err("not GeoJSON");
         assert!(matches!(err, OverlayError::NotGeoJson(_)), "{err}");
         let err = project("{", &frame, "32U").expect_err("not JSON");
         assert!(matches!(err, OverlayError::NotJson(_)), "{err}");
         let far = r#"{"type":"Point","coordinates":[100.0,49.2]}"#;
         let err = project(far, &frame, "32U").expect_err("far outside the zone");
-        assert!(matches!(err, OverlayError::Projection { feature: 0, .. }), "{err}");
+        assert!(
+            matches!(err, OverlayError::Projection { feature: 0, .. }),
+            "{err}"
+        );
     }
 }
