@@ -27,6 +27,9 @@
 //!   emitters, each owned by one engine thread.
 //! - [`ingest`]: UDP and TCP sockets around [`wire`], bounded queue to the engine.
 //! - [`publish`]: REST, WebSocket stream, GeoJSON, OpenAPI; DTOs at the edge.
+//!   `publish::dashboard` serves the operator page at `/` (assets embedded from
+//!   `assets/dashboard/`) and the overlay that the pure `publish::overlay`
+//!   projects to UTM; `[dashboard]` is `config::dashboard`.
 //! - [`metrics`]: every metric name, one registry, served on its own port.
 //! - [`app`]: binds, owns channels, runs the tasks, graceful shutdown.
 //! - [`feed`]: the simulator as a live sensor network (UDP/TCP sender).
