@@ -10,7 +10,7 @@
 //! `BEAMFIX_CHROMEDRIVER` name other binaries; `BEAMFIX_SCREENSHOT` another
 //! screenshot path.
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Write};
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -49,7 +49,8 @@ impl Drop for Killed {
 
 fn find_binary(env: &str, candidates: &[&str]) -> Option<PathBuf> {
     if let Some(p) = std::env::var_os(env) {
-        return Some(PathBuf::from(p));
+        let p = PathBuf::from(p);
+        return p.exists().then_some(p);
     }
     let path = std::env::var_os("PATH").unwrap_or_default();
     for name in candidates {
@@ -214,7 +215,10 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
             "BEAMFIX_REQUIRE_BROWSER=1 but chromium or chromedriver is missing \
              (apt-get install chromium chromium-driver)"
         );
-        eprintln!(
+        // Straight to the process's stderr: the test harness captures eprintln!
+        // of passing tests, and this notice must be seen.
+        let _ = writeln!(
+            std::io::stderr(),
             "\n\n**********************************************************************\n\
              SKIPPED the dashboard browser test: chromium and chromedriver not found\n\
              (apt-get install chromium chromium-driver, or set BEAMFIX_CHROMIUM and\n\
