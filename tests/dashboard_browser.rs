@@ -180,14 +180,42 @@ const PIXEL_COUNT_JS: &str = r#"
 const c = document.getElementById("plan");
 const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
 const near = (i, r, g, b) => Math.abs(d[i] - r) + Math.abs(d[i + 1] - g) + Math.abs(d[i + 2] - b) < 40;
-let vessel = 0, ellipse = 0, sensorOk = 0;
+let vessel = 0, ellipse = 0, sensorOk = 0, coverage = 0;
 for (let i = 0; i < d.length; i += 4) {
-  if (near(i, 0xff, 0xd2, 0x4a)) vessel++;
+  if (d[i] > 100 && d[i + 1] < 60 && d[i + 2] > 100) coverage++;
+  else if (near(i, 0xff, 0xd2, 0x4a)) vessel++;
   else if (near(i, 0x4a, 0xa8, 0xff)) ellipse++;
   else if (near(i, 0x3e, 0xcf, 0x6e)) sensorOk++;
 }
-return {vessel, ellipse, sensorOk, width: c.width, height: c.height};
+return {vessel, ellipse, sensorOk, coverage, width: c.width, height: c.height};
 "#;
+
+/// Makes the page's `fetch` answer the coverage request with an 8x8 magenta
+/// PNG spanning 200 m around the view's centre, turns labels off, and reloads
+/// the layer.
+const COVERAGE_STUB_JS: &str = r##"
+const s = window.beamfixDashboard.summary();
+const [e, n] = s.viewCentreUtmM;
+const extent = [e - 100, n - 100, e + 100, n + 100].join(",");
+const raster = document.createElement("canvas");
+raster.width = 8; raster.height = 8;
+const g = raster.getContext("2d");
+g.fillStyle = "#ff00ff"; g.fillRect(0, 0, 8, 8);
+const realFetch = window.fetch.bind(window);
+window.fetch = async (url, options) => {
+  if (String(url).includes("coverage.png")) {
+    const blob = await new Promise((done) => raster.toBlob(done, "image/png"));
+    return new Response(blob, {status: 200,
+      headers: {"Content-Type": "image/png", "X-Beamfix-Extent-Utm-M": extent}});
+  }
+  return realFetch(url, options);
+};
+document.getElementById("show-coverage").checked = true;
+// Labels' dark boxes would hide part of the square.
+document.getElementById("show-labels").checked = false;
+window.beamfixDashboard.reloadCoverage();
+return extent;
+"##;
 
 fn number(v: &Value, pointer: &str) -> f64 {
     v.pointer(pointer).and_then(Value::as_f64).unwrap_or(-1.0)
@@ -404,14 +432,35 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         png.len()
     );
 
+    // The coverage layer against its contract: a raster whose pixels span the
+    // extent in X-Beamfix-Extent-Utm-M. This build may not serve one, so the
+    // page's fetch is given a 200 m square of magenta around the view's centre.
+    let frames = number(&browser.summary().await, "/frames");
+    browser.script(COVERAGE_STUB_JS).await;
+    let loaded = browser
+        .wait_for("the stubbed coverage raster drawn", |s| {
+            s["coverage"] == "loaded" && number(s, "/frames") > frames + 1.0
+        })
+        .await;
+    let pixels = browser.script(PIXEL_COUNT_JS).await;
+    let side_px = 200.0 * number(&loaded, "/viewScalePxPerM");
+    let expected = side_px * side_px;
+    let magenta = number(&pixels, "/coverage");
+    assert!(
+        magenta > 0.5 * expected && magenta < 1.5 * expected,
+        "coverage pixels {magenta}, expected about {expected}: {pixels}"
+    );
+
     // The drawing cost with many vessels, for docs/dashboard.md (printed, not
     // asserted: it depends on the machine).
     for layers in [
-        "{}",
-        "{'show-tracks': false}",
-        "{'show-labels': false}",
+        "{'show-tracks': true, 'show-labels': true}",
+        "{'show-tracks': false, 'show-labels': true}",
+        "{'show-tracks': true, 'show-labels': false}",
         "{'show-tracks': false, 'show-labels': false}",
     ] {
+        // The coverage stub above is left out of the figures.
+        let layers = layers.replace('}', ", 'show-coverage': false}");
         let bench = browser
             .script(&format!(
                 "return window.beamfixDashboard.benchmark(500, 20, {layers})"

@@ -762,6 +762,7 @@
       overlay: state.overlay.status,
       coverage: state.coverage.status,
       viewScalePxPerM: state.view.scale,
+      viewCentreUtmM: [state.view.cx, state.view.cy],
     };
   }
 
@@ -799,7 +800,7 @@
     return { vessels: n, frames, msPerFrame: perFrame, drawn, layers: layers || {} };
   }
 
-  window.beamfixDashboard = { summary, benchmark, fit };
+  window.beamfixDashboard = { summary, benchmark, fit, reloadCoverage: loadCoverage };
 
   // ---------------------------------------------------------------- start
 
