@@ -593,6 +593,7 @@ pub async fn demo(
         addrs.http,
         addrs.metrics
     );
+    tracing::info!("demo: the dashboard is at http://{}/", addrs.http);
     let shutdown = CancellationToken::new();
     let token = shutdown.clone();
     tokio::spawn(async move {
