@@ -453,6 +453,10 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
 
     // The drawing cost with many vessels, for docs/dashboard.md (printed, not
     // asserted: it depends on the machine).
+    // A warm-up run first, so the figures below are of compiled code.
+    browser
+        .script("return window.beamfixDashboard.benchmark(500, 10, {'show-coverage': false})")
+        .await;
     for layers in [
         "{'show-tracks': true, 'show-labels': true}",
         "{'show-tracks': false, 'show-labels': true}",
