@@ -71,14 +71,24 @@ fn find_binary(env: &str, candidates: &[&str]) -> Option<PathBuf> {
     None
 }
 
-/// Starts `beamfix demo` on port 0 everywhere; returns it and its HTTP address,
-/// read from its JSON log (which a thread keeps draining).
-fn start_demo() -> (Killed, String) {
+/// A fairway for the overlay layer: the two banks of the stretch of river the
+/// demo's sensors watch, as drawn for this test (not surveyed).
+const FAIRWAY_GEOJSON: &str = r#"{"type":"FeatureCollection","features":[
+ {"type":"Feature","properties":{"name":"west bank"},"geometry":{"type":"LineString",
+  "coordinates":[[8.3829,49.2080],[8.3831,49.2150],[8.3829,49.2220],[8.3832,49.2300]]}},
+ {"type":"Feature","properties":{"name":"east bank"},"geometry":{"type":"LineString",
+  "coordinates":[[8.3884,49.2080],[8.3882,49.2150],[8.3885,49.2220],[8.3881,49.2300]]}}]}"#;
+
+/// Starts `beamfix demo` on port 0 everywhere, with `overlay` as its dashboard
+/// overlay (through the environment, as an operator would set it); returns it
+/// and its HTTP address, read from its JSON log (which a thread keeps draining).
+fn start_demo(overlay: &Path) -> (Killed, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_beamfix"))
         .args(["--log-json", "demo"])
         .args(["--udp", "127.0.0.1:0", "--tcp", "127.0.0.1:0"])
         .args(["--http", "127.0.0.1:0", "--metrics", "127.0.0.1:0"])
         .env("BEAMFIX_LOG", "info")
+        .env("BEAMFIX_DASHBOARD__OVERLAY_GEOJSON_PATH", overlay)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -180,14 +190,15 @@ const PIXEL_COUNT_JS: &str = r#"
 const c = document.getElementById("plan");
 const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
 const near = (i, r, g, b) => Math.abs(d[i] - r) + Math.abs(d[i + 1] - g) + Math.abs(d[i + 2] - b) < 40;
-let vessel = 0, ellipse = 0, sensorOk = 0, coverage = 0;
+let vessel = 0, ellipse = 0, sensorOk = 0, coverage = 0, overlay = 0;
 for (let i = 0; i < d.length; i += 4) {
   if (d[i] > 100 && d[i + 1] < 60 && d[i + 2] > 100) coverage++;
   else if (near(i, 0xff, 0xd2, 0x4a)) vessel++;
   else if (near(i, 0x4a, 0xa8, 0xff)) ellipse++;
   else if (near(i, 0x3e, 0xcf, 0x6e)) sensorOk++;
+  else if (near(i, 0x4f, 0x6f, 0x8c)) overlay++;
 }
-return {vessel, ellipse, sensorOk, coverage, width: c.width, height: c.height};
+return {vessel, ellipse, sensorOk, coverage, overlay, width: c.width, height: c.height};
 "#;
 
 /// Makes the page's `fetch` answer the coverage request with an 8x8 magenta
@@ -256,7 +267,11 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         return;
     };
 
-    let (_demo, http_addr) = start_demo();
+    let scratch = std::env::temp_dir().join(format!("beamfix-browser-test-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch).expect("a temporary directory");
+    let overlay = scratch.join("fairway.geojson");
+    std::fs::write(&overlay, FAIRWAY_GEOJSON).expect("write the overlay");
+    let (_demo, http_addr) = start_demo(&overlay);
     let page = format!("http://{http_addr}/");
     let port = free_port();
     let _driver = Killed(
@@ -289,8 +304,7 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 
-    let profile =
-        std::env::temp_dir().join(format!("beamfix-chromium-{}-{port}", std::process::id()));
+    let profile = scratch.join("chromium");
     let mut args: Vec<String> = CHROMIUM_FLAGS.iter().map(|s| (*s).to_owned()).collect();
     args.push(format!("--user-data-dir={}", profile.display()));
     let capabilities = json!({"capabilities": {"alwaysMatch": {
@@ -327,6 +341,7 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
                     && number(s, "/drawn/ellipses") >= 3.0
                     && number(s, "/drawn/sensors") >= 6.0
                     && number(s, "/sensorsOnline") >= 1.0
+                    && number(s, "/drawn/overlay") >= 2.0
             },
         )
         .await;
@@ -356,10 +371,7 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         );
     }
     assert_eq!(first["zone"], "32U", "{first}");
-    assert_eq!(
-        first["overlay"], "none",
-        "no overlay is configured: {first}"
-    );
+    assert_eq!(first["overlay"], "shown", "{first}");
     // The coverage endpoint may or may not be in this build; the toggle must
     // know which.
     assert!(
@@ -408,6 +420,10 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
     assert!(
         number(&pixels, "/ellipse") > 20.0,
         "ellipses on the canvas: {pixels}"
+    );
+    assert!(
+        number(&pixels, "/overlay") > 200.0,
+        "the overlay's banks on the canvas: {pixels}"
     );
     assert!(
         number(&pixels, "/sensorOk") > 20.0,
@@ -478,5 +494,5 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         .delete(format!("{base}/session/{}", browser.session))
         .send()
         .await;
-    let _ = std::fs::remove_dir_all(profile);
+    let _ = std::fs::remove_dir_all(scratch);
 }
