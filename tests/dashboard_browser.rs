@@ -47,6 +47,41 @@ impl Drop for Killed {
     }
 }
 
+/// A directory removed when the test ends, however it ends.
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Ends a WebDriver session, and with it the browser, when the test ends
+/// however it ends (a panic included): killing chromedriver alone would leave
+/// Chromium running. Plain blocking HTTP, as `Drop` cannot await.
+struct SessionGuard {
+    port: u16,
+    session: String,
+}
+
+impl Drop for SessionGuard {
+    fn drop(&mut self) {
+        use std::io::Read;
+        let Ok(mut stream) = std::net::TcpStream::connect(("127.0.0.1", self.port)) else {
+            return;
+        };
+        let _ = stream.set_read_timeout(Some(Duration::from_secs(10)));
+        let request = format!(
+            "DELETE /session/{} HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
+            self.session, self.port
+        );
+        if stream.write_all(request.as_bytes()).is_ok() {
+            let mut answer = Vec::new();
+            let _ = stream.read_to_end(&mut answer);
+        }
+    }
+}
+
 fn find_binary(env: &str, candidates: &[&str]) -> Option<PathBuf> {
     if let Some(p) = std::env::var_os(env) {
         let p = PathBuf::from(p);
@@ -267,9 +302,10 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         return;
     };
 
-    let scratch = std::env::temp_dir().join(format!("beamfix-browser-test-{}", std::process::id()));
-    std::fs::create_dir_all(&scratch).expect("a temporary directory");
-    let overlay = scratch.join("fairway.geojson");
+    let scratch =
+        Scratch(std::env::temp_dir().join(format!("beamfix-browser-test-{}", std::process::id())));
+    std::fs::create_dir_all(&scratch.0).expect("a temporary directory");
+    let overlay = scratch.0.join("fairway.geojson");
     std::fs::write(&overlay, FAIRWAY_GEOJSON).expect("write the overlay");
     let (_demo, http_addr) = start_demo(&overlay);
     let page = format!("http://{http_addr}/");
@@ -304,7 +340,7 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 
-    let profile = scratch.join("chromium");
+    let profile = scratch.0.join("chromium");
     let mut args: Vec<String> = CHROMIUM_FLAGS.iter().map(|s| (*s).to_owned()).collect();
     args.push(format!("--user-data-dir={}", profile.display()));
     let capabilities = json!({"capabilities": {"alwaysMatch": {
@@ -322,6 +358,10 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         .as_str()
         .expect("a session id")
         .to_owned();
+    let _session = SessionGuard {
+        port,
+        session: session.clone(),
+    };
     let browser = Browser {
         http: http.clone(),
         base: base.clone(),
@@ -490,9 +530,7 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
         assert_eq!(number(&bench, "/drawn/vessels"), 500.0, "{bench}");
     }
 
-    let _ = http
-        .delete(format!("{base}/session/{}", browser.session))
-        .send()
-        .await;
-    let _ = std::fs::remove_dir_all(scratch);
+    // The browser ends before its profile is removed.
+    drop(_session);
+    drop(scratch);
 }
