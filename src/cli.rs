@@ -41,6 +41,10 @@ pub enum Command {
     /// Run the daemon on the embedded Rhine scenario, fed live by the simulator
     /// over UDP and TCP.
     Demo(DemoArgs),
+    /// Network planning: coverage maps, the expenditure model, sensor-set
+    /// optimisation.
+    #[command(subcommand)]
+    Plan(crate::plan::cli::PlanCommand),
 }
 
 /// Listen addresses that override `[server]` (port 0 picks a free port).

@@ -466,6 +466,8 @@ pub struct Config {
     pub server: ServerConfig,
     /// The per-vessel motion filter (`[tracking]`).
     pub tracking: TrackingConfig,
+    /// Network planning and the expenditure model (`[plan]`, `[cost]`).
+    pub plan: crate::plan::settings::PlanSettings,
 }
 
 fn check_positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
@@ -519,8 +521,10 @@ impl Config {
             Some(v) => v.try_into()?,
             None => RawTracking::default(),
         };
+        let plan = crate::plan::settings::PlanSettings::take_from(&mut table)?;
         let raw: RawConfig = toml::Value::Table(table).try_into()?;
         let mut config = Self::validate(raw)?;
+        config.plan = plan;
         config.server = ServerConfig::validate(&raw_server)?;
         config.tracking = TrackingConfig::validate(&raw_tracking)?;
         Ok(config)
@@ -592,6 +596,7 @@ impl Config {
             ),
             server: ServerConfig::validate(&RawServer::default())?,
             tracking: TrackingConfig::validate(&RawTracking::default())?,
+            plan: crate::plan::settings::PlanSettings::default(),
         })
     }
 }

@@ -18,6 +18,10 @@
 //!   place output serialisation lives.
 //! - [`evaluate`]: the accuracy benchmark (Monte Carlo against the bound).
 //! - [`cli`]: the commands (`simulate`, `locate`, `bench`), the only file I/O.
+//! - [`plan`]: network planning (pure): coverage maps of the Cramér–Rao bound,
+//!   singular geometry, the expenditure model, the cheapest sensor set (exact
+//!   branch and bound, or a heuristic with a proven LP bound), PNG pictures;
+//!   `plan::cli` is its commands' file I/O.
 //!
 //! The daemon (`beamfix serve`, `demo`), a thin async shell around the core:
 //!
@@ -59,6 +63,7 @@ pub mod loadtest;
 pub mod metrics;
 pub mod model;
 pub mod pipeline;
+pub mod plan;
 pub mod publish;
 pub mod records;
 pub mod sensor_status;

@@ -34,6 +34,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::MemoryChild(a)) => beamfix::loadtest::memory_child(a),
         Command::Serve(a) => cli::serve(a),
         Command::Demo(a) => cli::demo(a),
+        Command::Plan(c) => beamfix::plan::cli::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,6 +7,7 @@
 //! seconds relative to the window's reference instant, so `t_s = 0` is the instant
 //! a fix refers to.
 
+pub mod fisher;
 pub mod geometry;
 pub mod paper;
 pub mod wls;
