@@ -451,4 +451,45 @@ mod tests {
             assert_eq!(one.drms_m(i), three.drms_m(i));
         }
     }
+
+    /// The map's prediction against the solver: static vessels at sampled cells of
+    /// the Forggensee map, simulated hits (timing noise, propagation delay) through
+    /// grouping and least squares, the RMS error over many windows against the
+    /// map's CRLB DRMS of that cell.
+    #[test]
+    fn predicted_crlb_matches_the_solvers_monte_carlo_rms_at_sampled_cells() {
+        use crate::evaluate::{run_case, Case, Layout, Motion, FORGGENSEE};
+        let base = Layout::from_scenario("forggensee", FORGGENSEE, 1).expect("layout");
+        let cfg = &base.config;
+        let set = ActiveSet::from_config(cfg, None);
+        let a = Assumptions::from_config(cfg);
+        assert_eq!(a.period_s, crate::evaluate::BENCH_PERIOD_S);
+        let grid = Grid::around(&set.positions_m, cfg.plan.plan.margin_m, 40).expect("grid");
+        let map = coverage_map(grid, &set, &a, None, 1).expect("map");
+        // The centre of the lake, between two shore sensors, and outside the
+        // network beyond its south-west corner.
+        for (ix, iy) in [(grid.nx / 2, grid.ny / 2), (grid.nx - 3, grid.ny / 3), (1, 1)] {
+            let i = grid.index(ix, iy);
+            let layout = Layout {
+                positions_m: vec![grid.centre(ix, iy)],
+                tracks: Vec::new(),
+                ..base.clone()
+            };
+            let case = Case {
+                sigma_s: cfg.radar.timing_sigma_s,
+                motion: Motion::Static,
+                period_known: false,
+                method: crate::config::Method::Wls,
+            };
+            let stats = run_case(&layout, &case, 1500, 11 + i as u64);
+            let predicted = map.drms_m(i).expect("bound");
+            let ratio = stats.rms_m() / predicted;
+            assert!(stats.fixes > 1000, "{} fixes", stats.fixes);
+            assert!(
+                (ratio - 1.0).abs() <= 0.10,
+                "cell ({ix}, {iy}): RMS {:.4} m vs predicted {predicted:.4} m (ratio {ratio:.3})",
+                stats.rms_m()
+            );
+        }
+    }
 }

@@ -456,7 +456,7 @@ pub fn error_graph_png(
             .x_label_formatter(&|v| format!("P{}", v.round() as i64))
             .y_label_formatter(&|v| format_m(*v))
             .x_desc("position")
-            .y_desc("predicted error (CRLB DRMS), m")
+            .y_desc("predicted error (DRMS), m")
             .label_style((FONT, 12))
             .axis_desc_style((FONT, 14))
             .draw()

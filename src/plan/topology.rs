@@ -111,7 +111,7 @@ mod tests {
         ];
         let e = check_set(&s).expect_err("collinear");
         assert_eq!(e, PlanError::Collinear { count: 4 });
-        assert!(e.to_string().contains("collinear"), "{e}");
+        assert!(e.to_string().contains("on one line"), "{e}");
     }
 
     #[test]
