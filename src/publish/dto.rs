@@ -106,6 +106,8 @@ pub struct TrackPointRecord {
 pub struct Views {
     config: Arc<Config>,
     utm_zone: Arc<str>,
+    /// Rendered live coverage maps, by online set.
+    coverage: Arc<super::coverage::CoverageCache>,
 }
 
 const NS_PER_S: f64 = 1e9;
@@ -118,7 +120,17 @@ impl Views {
             .to_geodetic(Vector2::zeros())
             .map_or(0.0, |(lat, _)| lat);
         let utm_zone = Arc::from(config.network.frame.zone_label(centre_lat));
-        Self { config, utm_zone }
+        Self {
+            config,
+            utm_zone,
+            coverage: Arc::default(),
+        }
+    }
+
+    /// The live coverage maps rendered so far.
+    #[must_use]
+    pub fn coverage(&self) -> &super::coverage::CoverageCache {
+        &self.coverage
     }
 
     #[must_use]

@@ -5,6 +5,7 @@
 //! [`app`] builds the router from an [`AppState`], so handlers are tested without
 //! a server; [`metrics_app`] is the separate metrics port.
 
+pub mod coverage;
 pub mod dto;
 pub mod error;
 pub mod outbox;
@@ -45,6 +46,8 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("get", "/api/v1/sensors.geojson"),
     ("post", "/api/v1/hits"),
     ("get", "/api/v1/stream"),
+    ("get", "/api/v1/coverage.png"),
+    ("get", "/api/v1/coverage.geojson"),
 ];
 
 /// What a stream message is about; with the emitter, the key under which a slow
@@ -126,6 +129,8 @@ pub fn app(state: AppState) -> Router {
         .route("/api/v1/sensors.geojson", get(rest::sensors_geojson))
         .route("/api/v1/hits", post(rest::post_hits))
         .route("/api/v1/stream", get(ws::stream))
+        .route("/api/v1/coverage.png", get(coverage::coverage_png))
+        .route("/api/v1/coverage.geojson", get(coverage::coverage_geojson))
         .layer(DefaultBodyLimit::max(body_limit))
         .with_state(state)
 }
@@ -244,5 +249,85 @@ mod tests {
             .expect("request");
         let response = app(state).oneshot(ready).await.expect("infallible");
         assert_eq!(response.status(), StatusCode::SERVICE_UNAVAILABLE);
+    }
+
+    #[tokio::test]
+    async fn the_plain_coverage_raster_covers_its_stated_extent_and_is_cached() {
+        let (state, _held, config) = state();
+        let get = |uri: &str| Request::get(uri).body(Body::empty()).expect("request");
+        let response = app(state.clone())
+            .oneshot(get("/api/v1/coverage.png?plain=true"))
+            .await
+            .expect("infallible");
+        assert_eq!(response.status(), StatusCode::OK);
+        assert_eq!(response.headers()[axum::http::header::CONTENT_TYPE], "image/png");
+        let extent: Vec<f64> = response.headers()[coverage::EXTENT_HEADER]
+            .to_str()
+            .expect("ascii")
+            .split(',')
+            .map(|v| v.parse().expect("number"))
+            .collect();
+        let bytes = axum::body::to_bytes(response.into_body(), 1 << 24)
+            .await
+            .expect("body");
+        let info = png::Decoder::new(std::io::Cursor::new(&bytes[..]))
+            .read_info()
+            .expect("png")
+            .info()
+            .clone();
+        let net = &config.network;
+        let grid = crate::plan::grid::Grid::around(
+            &net.positions_m,
+            config.plan.plan.margin_m,
+            config.plan.plan.grid_cells as usize,
+        )
+        .expect("grid");
+        assert_eq!((info.width as usize, info.height as usize), (grid.nx, grid.ny));
+        // One pixel per cell: the extent is the grid's, pixel width = cell size.
+        let cell_e = (extent[2] - extent[0]) / f64::from(info.width);
+        let cell_n = (extent[3] - extent[1]) / f64::from(info.height);
+        assert!((cell_e - grid.cell_m).abs() < 1e-3 && (cell_n - grid.cell_m).abs() < 1e-3);
+        let lo = net.to_utm(grid.min_m);
+        assert!((extent[0] - lo.x).abs() < 1e-3 && (extent[1] - lo.y).abs() < 1e-3);
+        // The annotated map carries the same extent; the second plain request is
+        // served from the cache.
+        let annotated = app(state.clone())
+            .oneshot(get("/api/v1/coverage.png"))
+            .await
+            .expect("infallible");
+        assert_eq!(annotated.status(), StatusCode::OK);
+        assert!(annotated.headers().contains_key(coverage::EXTENT_HEADER));
+        let before = state.views.coverage().renders();
+        let again = app(state.clone())
+            .oneshot(get("/api/v1/coverage.png?plain=true"))
+            .await
+            .expect("infallible");
+        assert_eq!(again.status(), StatusCode::OK);
+        assert_eq!(state.views.coverage().renders(), before);
+        let (status, geo) = call(state, get("/api/v1/coverage.geojson")).await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(geo["type"], "FeatureCollection");
+        assert!(geo["features"]
+            .as_array()
+            .expect("features")
+            .iter()
+            .any(|f| f["properties"]["kind"] == "sensor"));
+    }
+
+    #[tokio::test]
+    async fn coverage_without_three_sensors_online_is_unavailable() {
+        let (mut state, (_rx, tx), _) = state();
+        let mut snap = (*tx.borrow().clone()).clone();
+        for s in snap.sensors.iter_mut().skip(2) {
+            s.online = false;
+        }
+        let (_tx2, rx2) = watch::channel(Arc::new(snap));
+        state.snapshots = Snapshots::new(vec![rx2]);
+        let request = Request::get("/api/v1/coverage.png")
+            .body(Body::empty())
+            .expect("request");
+        let (status, body) = call(state, request).await;
+        assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE);
+        assert!(body["error"].as_str().expect("error").contains("three sensors"));
     }
 }
