@@ -97,7 +97,8 @@ fn load(path: Option<&Path>) -> Result<(Config, Option<Scenario>)> {
         Some(p) => {
             let text =
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            let cfg = Config::from_toml(&text).with_context(|| format!("config {}", p.display()))?;
+            let cfg =
+                Config::from_toml(&text).with_context(|| format!("config {}", p.display()))?;
             Ok((cfg, Scenario::from_toml(&text).ok()))
         }
     }
@@ -141,7 +142,12 @@ pub fn map_for(
 }
 
 /// The annotated PNG of a map of `active` sensors.
-pub fn map_png(cfg: &Config, map: &CoverageMap, active: &[usize], title: String) -> Result<Vec<u8>, PlanError> {
+pub fn map_png(
+    cfg: &Config,
+    map: &CoverageMap,
+    active: &[usize],
+    title: String,
+) -> Result<Vec<u8>, PlanError> {
     let set = ActiveSet::from_config(cfg, Some(active));
     plot::coverage_png(&MapPicture {
         map,
@@ -176,7 +182,10 @@ fn coverage(a: &CoverageArgs) -> Result<()> {
     let started = Instant::now();
     let map = map_for(&cfg, &active, cells, a.paper, a.threads)?;
     let elapsed = started.elapsed();
-    let ids: Vec<&str> = active.iter().map(|&i| cfg.network.ids[i].as_str()).collect();
+    let ids: Vec<&str> = active
+        .iter()
+        .map(|&i| cfg.network.ids[i].as_str())
+        .collect();
     let title = format!("{}: CRLB DRMS, sensors {}", cfg.network.name, ids.join(" "));
     write(&a.out, &map_png(&cfg, &map, &active, title)?)?;
     if let Some(p) = &a.csv {
@@ -210,11 +219,15 @@ type Demand = Vec<(String, Vec<Vector2<f64>>, f64)>;
 fn demand(cfg: &Config, scenario: Option<&Scenario>, track: Option<&Path>) -> Result<Demand> {
     let per = cfg.plan.plan.positions_per_vessel;
     if let Some(path) = track {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let mut by: std::collections::BTreeMap<String, Vec<(i64, Vector2<f64>)>> =
             std::collections::BTreeMap::new();
-        for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        for (n, line) in text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+        {
             let v: serde_json::Value = serde_json::from_str(line)
                 .with_context(|| format!("{}:{}: not JSON", path.display(), n + 1))?;
             let (Some(e), Some(lat), Some(lon), Some(t)) = (
@@ -223,7 +236,11 @@ fn demand(cfg: &Config, scenario: Option<&Scenario>, track: Option<&Path>) -> Re
                 v["lon"].as_f64(),
                 v["t_ns"].as_i64(),
             ) else {
-                anyhow::bail!("{}:{}: needs emitter, lat, lon, t_ns", path.display(), n + 1);
+                anyhow::bail!(
+                    "{}:{}: needs emitter, lat, lon, t_ns",
+                    path.display(),
+                    n + 1
+                );
             };
             by.entry(e.to_owned())
                 .or_default()
@@ -236,7 +253,9 @@ fn demand(cfg: &Config, scenario: Option<&Scenario>, track: Option<&Path>) -> Re
                 let step = (pts.len() / per).max(1);
                 let picked: Vec<(i64, Vector2<f64>)> = pts.iter().step_by(step).copied().collect();
                 let dt = if picked.len() > 1 {
-                    (picked[picked.len() - 1].0 - picked[0].0) as f64 / 1e9 / (picked.len() - 1) as f64
+                    (picked[picked.len() - 1].0 - picked[0].0) as f64
+                        / 1e9
+                        / (picked.len() - 1) as f64
                 } else {
                     cfg.plan.plan.period_s
                 };
@@ -301,13 +320,23 @@ type Pictures = Vec<(String, Vec<u8>)>;
 
 fn slug(s: &str) -> String {
     s.chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
         .collect()
 }
 
 /// Question 1 and 3: per position, the cheapest set meeting Omega, the schedule
 /// op_i(t) and its cost against all sensors on; the best trio against all.
-fn per_position(cfg: &Config, omega: f64, demand: &Demand) -> Result<(serde_json::Value, String, Pictures)> {
+fn per_position(
+    cfg: &Config,
+    omega: f64,
+    demand: &Demand,
+) -> Result<(serde_json::Value, String, Pictures)> {
     let net = &cfg.network;
     let n = net.len();
     let a = Assumptions::from_config(cfg);
@@ -383,10 +412,26 @@ fn per_position(cfg: &Config, omega: f64, demand: &Demand) -> Result<(serde_json
             let g = plot::error_graph_png(
                 &format!("{name}: predicted error per position (Omega = {omega} m)"),
                 &[
-                    Series { label: format!("all {n} sensors"), values_m: s_all, rgb: [31, 119, 180] },
-                    Series { label: "cheapest set meeting Omega".into(), values_m: s_chosen, rgb: [44, 160, 44] },
-                    Series { label: "best trio (CRLB)".into(), values_m: s_trio, rgb: [255, 127, 14] },
-                    Series { label: format!("paper's figure, all {n}"), values_m: s_paper, rgb: [148, 103, 189] },
+                    Series {
+                        label: format!("all {n} sensors"),
+                        values_m: s_all,
+                        rgb: [31, 119, 180],
+                    },
+                    Series {
+                        label: "cheapest set meeting Omega".into(),
+                        values_m: s_chosen,
+                        rgb: [44, 160, 44],
+                    },
+                    Series {
+                        label: "best trio (CRLB)".into(),
+                        values_m: s_trio,
+                        rgb: [255, 127, 14],
+                    },
+                    Series {
+                        label: format!("paper's figure, all {n}"),
+                        values_m: s_paper,
+                        rgb: [148, 103, 189],
+                    },
                 ],
                 Some(omega),
             )?;
@@ -395,7 +440,11 @@ fn per_position(cfg: &Config, omega: f64, demand: &Demand) -> Result<(serde_json
         vessels.push(json!({"vessel": name, "step_s": dt, "positions": rows}));
     }
     let horizon = model.horizon_s();
-    let scale = if all_s > 0.0 { horizon * n as f64 / all_s } else { 0.0 };
+    let scale = if all_s > 0.0 {
+        horizon * n as f64 / all_s
+    } else {
+        0.0
+    };
     let chosen = model.expenditure(n, on_s * scale, horizon);
     let all_on = model.expenditure(n, n as f64 * horizon, horizon);
     let _ = writeln!(
@@ -447,7 +496,11 @@ fn region(cfg: &Config, omega: f64, share: f64) -> Result<(serde_json::Value, St
     };
     let pr = Problem::new(&sites, &cells, &a, omega, share)?;
     let (choice, proof) = optimize::solve(&pr, cfg.plan.plan.exact_max_sites)?;
-    let ids: Vec<&str> = choice.sites().iter().map(|&i| net.ids[i].as_str()).collect();
+    let ids: Vec<&str> = choice
+        .sites()
+        .iter()
+        .map(|&i| net.ids[i].as_str())
+        .collect();
     let all_cost = sites.cost_eur.iter().sum::<f64>();
     let mut summary = String::new();
     let _ = writeln!(
@@ -471,7 +524,10 @@ fn region(cfg: &Config, omega: f64, share: f64) -> Result<(serde_json::Value, St
         Proof::Exact => {
             let _ = writeln!(summary, "  optimal (branch and bound over all subsets)");
         }
-        Proof::Heuristic { lower_bound_eur, gap } => {
+        Proof::Heuristic {
+            lower_bound_eur,
+            gap,
+        } => {
             let _ = writeln!(
                 summary,
                 "  heuristic; proven lower bound {lower_bound_eur:.0} EUR: at most {:.1} % above optimal",
@@ -485,7 +541,12 @@ fn region(cfg: &Config, omega: f64, share: f64) -> Result<(serde_json::Value, St
         cfg,
         &map,
         &active,
-        format!("{}: optimised set for {omega} m on {:.0} % ({})", net.name, 100.0 * share, ids.join(" ")),
+        format!(
+            "{}: optimised set for {omega} m on {:.0} % ({})",
+            net.name,
+            100.0 * share,
+            ids.join(" ")
+        ),
     )?;
     let report = json!({
         "question": "region",
@@ -501,5 +562,9 @@ fn region(cfg: &Config, omega: f64, share: f64) -> Result<(serde_json::Value, St
         "site_cost_eur": model.site_eur(),
         "proof": proof,
     });
-    Ok((report, summary, vec![("optimised-coverage.png".into(), png)]))
+    Ok((
+        report,
+        summary,
+        vec![("optimised-coverage.png".into(), png)],
+    ))
 }

@@ -82,9 +82,8 @@ impl CostModel {
     /// `standby_s` seconds: (energy EUR, data EUR).
     #[must_use]
     pub fn operation(&self, on_s: f64, standby_s: f64) -> (f64, f64) {
-        let kwh = (self.cfg.power_w * on_s + self.cfg.standby_power_w * standby_s)
-            / S_PER_HOUR
-            / 1000.0;
+        let kwh =
+            (self.cfg.power_w * on_s + self.cfg.standby_power_w * standby_s) / S_PER_HOUR / 1000.0;
         let mb = self.cfg.data_mb_per_day * on_s / S_PER_DAY;
         (kwh * self.cfg.energy_eur_per_kwh, mb * self.data_eur_per_mb)
     }
@@ -112,7 +111,8 @@ impl CostModel {
     /// cost a site adds to a network.
     #[must_use]
     pub fn site_eur(&self) -> f64 {
-        self.expenditure(1, self.horizon_s(), self.horizon_s()).total_eur()
+        self.expenditure(1, self.horizon_s(), self.horizon_s())
+            .total_eur()
     }
 
     /// Operation of one sensor for one second, EUR (the weight of `op_n(t)`).
@@ -131,7 +131,10 @@ pub fn report(model: &CostModel, installed: usize) -> String {
     let c = &model.cfg;
     let mut s = String::new();
     let day_wh = c.power_w * 24.0;
-    let _ = writeln!(s, "Expenditure model (method notes §4), {installed} sensors");
+    let _ = writeln!(
+        s,
+        "Expenditure model (method notes §4), {installed} sensors"
+    );
     let _ = writeln!(
         s,
         "  energy per sensor: {:.0} W -> {:.0} Wh/day, {:.3} kWh/week, {:.2} kWh/month (30 d)",
@@ -145,7 +148,10 @@ pub fn report(model: &CostModel, installed: usize) -> String {
         "  energy price w1: {:.3} EUR/kWh; data price w2: {:.5} EUR/MB at {:.3} MB/day",
         c.energy_eur_per_kwh, model.data_eur_per_mb, c.data_mb_per_day
     );
-    let _ = writeln!(s, "  data cost per sensor and month (cheapest package of the tariff):");
+    let _ = writeln!(
+        s,
+        "  data cost per sensor and month (cheapest package of the tariff):"
+    );
     for (label, mb) in [
         ("minimum", DATA_MIN_MB_PER_DAY),
         ("average", DATA_AVERAGE_MB_PER_DAY),
@@ -161,7 +167,11 @@ pub fn report(model: &CostModel, installed: usize) -> String {
             c.tariff[k].0
         );
     }
-    let e = model.expenditure(installed, installed as f64 * model.horizon_s(), model.horizon_s());
+    let e = model.expenditure(
+        installed,
+        installed as f64 * model.horizon_s(),
+        model.horizon_s(),
+    );
     let _ = writeln!(
         s,
         "  over {:.0} days, all on: installation {:.0} EUR (N*L = {} x {:.0}), energy {:.2} EUR, data {:.2} EUR, total {:.2} EUR",

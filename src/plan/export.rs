@@ -56,7 +56,12 @@ pub fn class_of(map: &CoverageMap, i: usize, thresholds_m: &[f64]) -> Option<usi
         return None;
     }
     let d = map.drms_m(i)?;
-    Some(thresholds_m.iter().position(|t| d <= *t).unwrap_or(thresholds_m.len()))
+    Some(
+        thresholds_m
+            .iter()
+            .position(|t| d <= *t)
+            .unwrap_or(thresholds_m.len()),
+    )
 }
 
 fn class_label(k: Option<usize>, thresholds_m: &[f64]) -> String {
@@ -72,12 +77,7 @@ fn class_label(k: Option<usize>, thresholds_m: &[f64]) -> String {
 /// `max_drms_m` the class's upper limit or null), plus the active sensors as
 /// points. Rings are WGS84 (lon, lat).
 #[must_use]
-pub fn geojson(
-    map: &CoverageMap,
-    net: &Network,
-    thresholds_m: &[f64],
-    active: &[usize],
-) -> Value {
+pub fn geojson(map: &CoverageMap, net: &Network, thresholds_m: &[f64], active: &[usize]) -> Value {
     let g = &map.grid;
     let classes = thresholds_m.len() + 2; // classes 0..=len, plus near-singular
     let mut polys: Vec<Vec<Value>> = vec![Vec::new(); classes];

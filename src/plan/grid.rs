@@ -34,10 +34,9 @@ impl Grid {
         margin_m: f64,
         cells_long_side: usize,
     ) -> Result<Self, PlanError> {
-        let first = points_m.first().ok_or(PlanError::TooFewSensors {
-            needed: 3,
-            got: 0,
-        })?;
+        let first = points_m
+            .first()
+            .ok_or(PlanError::TooFewSensors { needed: 3, got: 0 })?;
         let (mut lo, mut hi) = (*first, *first);
         for p in points_m {
             lo = lo.inf(p);
@@ -225,7 +224,8 @@ impl CoverageMap {
     /// Whether the geometry at cell `i` is singular or nearly so.
     #[must_use]
     pub fn near_singular(&self, i: usize) -> bool {
-        self.hdop(i).is_none_or(|h| h > self.assumptions.singular_hdop)
+        self.hdop(i)
+            .is_none_or(|h| h > self.assumptions.singular_hdop)
     }
 
     /// Share of cells whose DRMS is at most `threshold_m`.
@@ -257,20 +257,23 @@ pub fn coverage_map(
     let threads = threads.clamp(1, grid.ny.max(1));
     let rows_per = grid.ny.div_ceil(threads);
     let chunk = rows_per * grid.nx;
-    let fill = |row0: usize, d: &mut [f32], r: &mut [f32], h: &mut [f32], pv: Option<&mut [f32]>| {
-        let mut pv = pv;
-        for (k, ((d, r), h)) in d.iter_mut().zip(r.iter_mut()).zip(h.iter_mut()).enumerate() {
-            let (ix, iy) = (k % grid.nx, row0 + k / grid.nx);
-            let p = grid.centre(ix, iy);
-            let e = cell_error(set, a, p);
-            *d = e.crlb.map_or(f32::INFINITY, |c| drms(&c) as f32);
-            *r = e.crlb.map_or(f32::INFINITY, |c| circular95_radius(&c) as f32);
-            *h = e.hdop.map_or(f32::INFINITY, |x| x as f32);
-            if let (Some(pv), Some(cfg)) = (pv.as_deref_mut(), paper) {
-                pv[k] = paper_drms(set, a, p, cfg).map_or(f32::INFINITY, |x| x as f32);
+    let fill =
+        |row0: usize, d: &mut [f32], r: &mut [f32], h: &mut [f32], pv: Option<&mut [f32]>| {
+            let mut pv = pv;
+            for (k, ((d, r), h)) in d.iter_mut().zip(r.iter_mut()).zip(h.iter_mut()).enumerate() {
+                let (ix, iy) = (k % grid.nx, row0 + k / grid.nx);
+                let p = grid.centre(ix, iy);
+                let e = cell_error(set, a, p);
+                *d = e.crlb.map_or(f32::INFINITY, |c| drms(&c) as f32);
+                *r = e
+                    .crlb
+                    .map_or(f32::INFINITY, |c| circular95_radius(&c) as f32);
+                *h = e.hdop.map_or(f32::INFINITY, |x| x as f32);
+                if let (Some(pv), Some(cfg)) = (pv.as_deref_mut(), paper) {
+                    pv[k] = paper_drms(set, a, p, cfg).map_or(f32::INFINITY, |x| x as f32);
+                }
             }
-        }
-    };
+        };
     std::thread::scope(|scope| {
         let mut pv_chunks: Vec<Option<&mut [f32]>> = match paper_v.as_mut() {
             Some(v) => v.chunks_mut(chunk).map(Some).collect(),
@@ -468,7 +471,11 @@ mod tests {
         let map = coverage_map(grid, &set, &a, None, 1).expect("map");
         // The centre of the lake, between two shore sensors, and outside the
         // network beyond its south-west corner.
-        for (ix, iy) in [(grid.nx / 2, grid.ny / 2), (grid.nx - 3, grid.ny / 3), (1, 1)] {
+        for (ix, iy) in [
+            (grid.nx / 2, grid.ny / 2),
+            (grid.nx - 3, grid.ny / 3),
+            (1, 1),
+        ] {
             let i = grid.index(ix, iy);
             let layout = Layout {
                 positions_m: vec![grid.centre(ix, iy)],
@@ -484,6 +491,11 @@ mod tests {
             let stats = run_case(&layout, &case, 1500, 11 + i as u64);
             let predicted = map.drms_m(i).expect("bound");
             let ratio = stats.rms_m() / predicted;
+            eprintln!(
+                "cell ({ix}, {iy}): {} fixes, RMS {:.4} m, map {predicted:.4} m, ratio {ratio:.3}",
+                stats.fixes,
+                stats.rms_m()
+            );
             assert!(stats.fixes > 1000, "{} fixes", stats.fixes);
             assert!(
                 (ratio - 1.0).abs() <= 0.10,

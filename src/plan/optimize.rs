@@ -127,7 +127,11 @@ impl Problem {
                 value: required_share,
             });
         }
-        if let Some(c) = sites.cost_eur.iter().find(|c| !(**c > 0.0 && c.is_finite())) {
+        if let Some(c) = sites
+            .cost_eur
+            .iter()
+            .find(|c| !(**c > 0.0 && c.is_finite()))
+        {
             return Err(PlanError::BadInput {
                 what: "a site's cost",
                 requirement: "a positive number of euros",
@@ -147,7 +151,9 @@ impl Problem {
             }
         }
         // Round up: a share of 0.9 of 15 points needs 14.
-        let required = ((required_share * points_m.len() as f64) - 1e-9).ceil().max(1.0) as usize;
+        let required = ((required_share * points_m.len() as f64) - 1e-9)
+            .ceil()
+            .max(1.0) as usize;
         Ok(Self {
             n_sites,
             n_points: points_m.len(),
@@ -242,10 +248,7 @@ impl Problem {
         }
         let mut served = 0;
         for p in 0..self.n_points {
-            if self
-                .drms_m(p, mask)
-                .is_some_and(|d| d <= self.threshold_m)
-            {
+            if self.drms_m(p, mask).is_some_and(|d| d <= self.threshold_m) {
                 served += 1;
                 if served >= self.required {
                     return true;
@@ -591,12 +594,30 @@ pub fn solve(problem: &Problem, exact_max_sites: usize) -> Result<(Choice, Proof
     let mut lb = lower_bound(problem)?;
     // With equal site costs, any set costs a whole number of sites.
     let c0 = problem.cost_eur[0];
-    if problem
+    let equal = problem
         .cost_eur
         .iter()
-        .all(|c| (c - c0).abs() <= 1e-12 * c0)
-    {
+        .all(|c| (c - c0).abs() <= 1e-12 * c0);
+    if equal {
         lb = (lb / c0 - 1e-9).ceil() * c0;
+    }
+    if equal {
+        // Every set of fewer sites than the bound fails; try the next sizes
+        // exhaustively while that is cheap: when none of them serves enough,
+        // the bound rises by one site.
+        let mut k = (lb / c0).round() as usize;
+        let mut budget = ENUMERATION_BUDGET;
+        while (k as f64) * c0 < c.cost_eur - 1e-9 * c0 {
+            let Some(count) = binomial(problem.n_sites, k).filter(|n| *n <= budget) else {
+                break;
+            };
+            budget -= count;
+            if any_feasible_of_size(problem, k) {
+                break;
+            }
+            k += 1;
+            lb = lb.max(k as f64 * c0);
+        }
     }
     let lb = lb.min(c.cost_eur);
     Ok((
@@ -606,6 +627,51 @@ pub fn solve(problem: &Problem, exact_max_sites: usize) -> Result<(Choice, Proof
             gap: (c.cost_eur - lb) / c.cost_eur,
         },
     ))
+}
+
+/// Subsets the bound's exhaustive step may check in all.
+pub const ENUMERATION_BUDGET: u64 = 600_000;
+
+/// `n choose k`, `None` past `u64`.
+#[must_use]
+pub fn binomial(n: usize, k: usize) -> Option<u64> {
+    if k > n {
+        return Some(0);
+    }
+    let k = k.min(n - k);
+    let mut r: u64 = 1;
+    for i in 0..k {
+        r = r.checked_mul((n - i) as u64)? / (i as u64 + 1);
+    }
+    Some(r)
+}
+
+/// Whether any set of exactly `k` sites serves enough points (every one tried).
+#[must_use]
+pub fn any_feasible_of_size(problem: &Problem, k: usize) -> bool {
+    let n = problem.n_sites;
+    if k > n || k < 3 {
+        return false;
+    }
+    let mut idx: Vec<usize> = (0..k).collect();
+    loop {
+        let mask = idx.iter().fold(0 as Mask, |m, i| m | 1 << i);
+        if problem.feasible(mask) {
+            return true;
+        }
+        // Next combination in lexicographic order.
+        let mut j = k;
+        while j > 0 && idx[j - 1] == n - k + j - 1 {
+            j -= 1;
+        }
+        if j == 0 {
+            return false;
+        }
+        idx[j - 1] += 1;
+        for t in j..k {
+            idx[t] = idx[t - 1] + 1;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -622,7 +688,12 @@ mod tests {
         }
     }
 
-    fn problem(sites: &[(f64, f64, f64)], points: &[(f64, f64)], omega: f64, share: f64) -> Problem {
+    fn problem(
+        sites: &[(f64, f64, f64)],
+        points: &[(f64, f64)],
+        omega: f64,
+        share: f64,
+    ) -> Problem {
         let s = Sites {
             positions_m: sites.iter().map(|(x, y, _)| Vector2::new(*x, *y)).collect(),
             sigma_s: vec![1e-4; sites.len()],
@@ -667,13 +738,46 @@ mod tests {
             })
             .collect();
         let points: Vec<(f64, f64)> = (0..25)
-            .map(|k| (-800.0 + 400.0 * f64::from(k % 5), -600.0 + 300.0 * f64::from(k / 5)))
+            .map(|k| {
+                (
+                    -800.0 + 400.0 * f64::from(k % 5),
+                    -600.0 + 300.0 * f64::from(k / 5),
+                )
+            })
             .collect();
         let pr = problem(&sites, &points, 1.0, 0.8);
         let best = exact(&pr).expect("reachable");
         let lb = lower_bound(&pr).expect("lp");
-        assert!(lb <= best.cost_eur + 1e-9, "bound {lb} above optimum {}", best.cost_eur);
+        assert!(
+            lb <= best.cost_eur + 1e-9,
+            "bound {lb} above optimum {}",
+            best.cost_eur
+        );
         assert!(lb > 0.0);
+    }
+
+    #[test]
+    fn exhaustive_search_by_size_agrees_with_the_exact_optimum() {
+        let sites: Vec<(f64, f64, f64)> = (0..9)
+            .map(|k| {
+                let a = f64::from(k) * std::f64::consts::TAU / 9.0;
+                (1500.0 * a.cos(), 1000.0 * a.sin(), 1.0)
+            })
+            .collect();
+        let points: Vec<(f64, f64)> = (0..16)
+            .map(|k| {
+                (
+                    -900.0 + 600.0 * f64::from(k % 4),
+                    -600.0 + 400.0 * f64::from(k / 4),
+                )
+            })
+            .collect();
+        let pr = problem(&sites, &points, 0.3, 0.9);
+        let best = exact(&pr).expect("reachable");
+        let k = best.mask.count_ones() as usize;
+        assert!(any_feasible_of_size(&pr, k));
+        assert!(!any_feasible_of_size(&pr, k - 1));
+        assert_eq!(binomial(50, 4), Some(230_300));
     }
 
     #[test]

@@ -10,8 +10,8 @@
 use std::sync::OnceLock;
 
 use nalgebra::Vector2;
-use plotters::prelude::*;
 use plotters::coord::ReverseCoordTranslate;
+use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 
 use super::export::class_of;
@@ -220,8 +220,13 @@ pub fn coverage_png(p: &MapPicture<'_>) -> Result<Vec<u8>, PlanError> {
             for x in 0..pw {
                 let k = y * pw + x;
                 let Some(i) = cell[k] else { continue };
-                let edge = (x + 1 < pw && cls[k + 1] != cls[k]) || (y + 1 < ph && cls[k + pw] != cls[k]);
-                let rgb = if edge { [0, 0, 0] } else { cell_rgb(map, &scale, i) };
+                let edge =
+                    (x + 1 < pw && cls[k + 1] != cls[k]) || (y + 1 < ph && cls[k + pw] != cls[k]);
+                let rgb = if edge {
+                    [0, 0, 0]
+                } else {
+                    cell_rgb(map, &scale, i)
+                };
                 root.draw_pixel(
                     (xr.start + x as i32, yr.start + y as i32),
                     &RGBColor(rgb[0], rgb[1], rgb[2]),
@@ -326,8 +331,11 @@ fn draw_legend<DB: DrawingBackend>(
     let mut v = scale.lo_m;
     while v <= scale.hi_m * 1.0001 {
         let y = y_of(v);
-        area.draw(&PathElement::new(vec![(bx + bw, y), (bx + bw + 5, y)], BLACK))
-            .map_err(picture_error)?;
+        area.draw(&PathElement::new(
+            vec![(bx + bw, y), (bx + bw + 5, y)],
+            BLACK,
+        ))
+        .map_err(picture_error)?;
         area.draw(&Text::new(format_m(v), (bx + bw + 8, y - 7), font.clone()))
             .map_err(picture_error)?;
         v *= 10.0;
@@ -370,17 +378,26 @@ fn draw_legend<DB: DrawingBackend>(
     )?;
     let classes: Vec<String> = p.thresholds_m.iter().map(|t| format_m(*t)).collect();
     item(format!("class edges: {} m", classes.join(", ")), &|y| {
-        area.draw(&PathElement::new(vec![(15, y), (35, y)], BLACK.stroke_width(2)))
-            .map_err(picture_error)
+        area.draw(&PathElement::new(
+            vec![(15, y), (35, y)],
+            BLACK.stroke_width(2),
+        ))
+        .map_err(picture_error)
     })?;
     if !p.topology.danger_circles.is_empty() {
         item("danger circle".into(), &|y| {
-            area.draw(&PathElement::new(vec![(15, y), (35, y)], RED.stroke_width(2)))
-                .map_err(picture_error)
+            area.draw(&PathElement::new(
+                vec![(15, y), (35, y)],
+                RED.stroke_width(2),
+            ))
+            .map_err(picture_error)
         })?;
-        item("sensor baseline".into(), &|y| {
-            area.draw(&PathElement::new(vec![(15, y), (35, y)], MAGENTA.stroke_width(1)))
-                .map_err(picture_error)
+        item("baseline (paper: no circle)".into(), &|y| {
+            area.draw(&PathElement::new(
+                vec![(15, y), (35, y)],
+                MAGENTA.stroke_width(1),
+            ))
+            .map_err(picture_error)
         })?;
     }
     let a = &map.assumptions;
@@ -391,7 +408,10 @@ fn draw_legend<DB: DrawingBackend>(
         } else {
             "period estimated".to_string()
         },
-        format!("cell {:.1} m, {} x {}", map.grid.cell_m, map.grid.nx, map.grid.ny),
+        format!(
+            "cell {:.1} m, {} x {}",
+            map.grid.cell_m, map.grid.nx, map.grid.ny
+        ),
     ] {
         item(line, &|_| Ok(()))?;
     }
@@ -537,7 +557,10 @@ mod tests {
 
     #[test]
     fn the_scale_runs_from_dark_to_bright() {
-        let s = LogScale { lo_m: 0.1, hi_m: 100.0 };
+        let s = LogScale {
+            lo_m: 0.1,
+            hi_m: 100.0,
+        };
         let (a, b) = (s.rgb(Some(0.1)), s.rgb(Some(100.0)));
         assert!(u32::from(a[1]) < u32::from(b[1]));
         assert_eq!(s.rgb(None), SINGULAR_RGB);

@@ -187,8 +187,12 @@ impl PlanSettings {
                 period_s: positive("plan.period_s", p.period_s)?,
                 thresholds_m,
                 singular_hdop: positive("plan.singular_hdop", p.singular_hdop)?,
-                exact_max_sites: in_range("plan.exact_max_sites (3 to 24)", p.exact_max_sites, 3, 24)?
-                    as usize,
+                exact_max_sites: in_range(
+                    "plan.exact_max_sites (3 to 24)",
+                    p.exact_max_sites,
+                    3,
+                    24,
+                )? as usize,
                 optimize_grid_cells: in_range(
                     "plan.optimize_grid_cells (2 to 200)",
                     p.optimize_grid_cells,
@@ -253,6 +257,23 @@ mod tests {
         };
         let e = PlanSettings::validate(&RawPlan::default(), &c).expect_err("rejected");
         assert!(e.to_string().contains("cost.tariff_price_eur"), "{e}");
+    }
+
+    #[test]
+    fn the_shipped_config_spells_out_every_planning_default() {
+        let mut t: toml::Table =
+            toml::from_str(include_str!("../../config/beamfix.toml")).expect("toml");
+        for (section, n) in [("plan", 8), ("cost", 8)] {
+            assert_eq!(
+                t[section].as_table().expect(section).len(),
+                n,
+                "[{section}]"
+            );
+        }
+        assert_eq!(
+            PlanSettings::take_from(&mut t).expect("valid"),
+            PlanSettings::default()
+        );
     }
 
     #[test]

@@ -45,10 +45,14 @@ struct Rendered {
     extent: String,
 }
 
+/// A cached picture's key: the sensors online and the kind of picture.
+type Key = (Vec<usize>, Kind);
+
 /// Rendered maps by online set, and the one-render-at-a-time permit.
 #[derive(Debug)]
 pub struct CoverageCache {
-    entries: Mutex<HashMap<(Vec<usize>, Kind), (u64, Arc<Rendered>)>>,
+    /// With the tick of its last use, for dropping the oldest.
+    entries: Mutex<HashMap<Key, (u64, Arc<Rendered>)>>,
     render_slot: Semaphore,
     renders: AtomicU64,
     tick: AtomicU64,
@@ -72,20 +76,30 @@ impl CoverageCache {
         self.renders.load(Ordering::Relaxed)
     }
 
-    fn get(&self, key: &(Vec<usize>, Kind)) -> Option<Arc<Rendered>> {
+    fn get(&self, key: &Key) -> Option<Arc<Rendered>> {
         let tick = self.tick.fetch_add(1, Ordering::Relaxed);
-        let mut e = self.entries.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut e = self
+            .entries
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         e.get_mut(key).map(|(t, r)| {
             *t = tick;
             r.clone()
         })
     }
 
-    fn put(&self, key: (Vec<usize>, Kind), r: Arc<Rendered>) {
+    fn put(&self, key: Key, r: Arc<Rendered>) {
         let tick = self.tick.fetch_add(1, Ordering::Relaxed);
-        let mut e = self.entries.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut e = self
+            .entries
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         if e.len() >= CACHE_ENTRIES {
-            if let Some(oldest) = e.iter().min_by_key(|(_, (t, _))| *t).map(|(k, _)| k.clone()) {
+            if let Some(oldest) = e
+                .iter()
+                .min_by_key(|(_, (t, _))| *t)
+                .map(|(k, _)| k.clone())
+            {
                 e.remove(&oldest);
             }
         }
@@ -180,7 +194,11 @@ pub async fn coverage_png(
     State(state): State<AppState>,
     Query(q): Query<CoverageQuery>,
 ) -> Result<Response, ApiError> {
-    let kind = if q.plain { Kind::Plain } else { Kind::Annotated };
+    let kind = if q.plain {
+        Kind::Plain
+    } else {
+        Kind::Annotated
+    };
     let r = rendered(&state, kind).await?;
     let extent = HeaderValue::from_str(&r.extent)
         .map_err(|_| ApiError::Unavailable("the coverage map could not be rendered"))?;

@@ -260,7 +260,10 @@ mod tests {
             .await
             .expect("infallible");
         assert_eq!(response.status(), StatusCode::OK);
-        assert_eq!(response.headers()[axum::http::header::CONTENT_TYPE], "image/png");
+        assert_eq!(
+            response.headers()[axum::http::header::CONTENT_TYPE],
+            "image/png"
+        );
         let extent: Vec<f64> = response.headers()[coverage::EXTENT_HEADER]
             .to_str()
             .expect("ascii")
@@ -282,7 +285,10 @@ mod tests {
             config.plan.plan.grid_cells as usize,
         )
         .expect("grid");
-        assert_eq!((info.width as usize, info.height as usize), (grid.nx, grid.ny));
+        assert_eq!(
+            (info.width as usize, info.height as usize),
+            (grid.nx, grid.ny)
+        );
         // One pixel per cell: the extent is the grid's, pixel width = cell size.
         let cell_e = (extent[2] - extent[0]) / f64::from(info.width);
         let cell_n = (extent[3] - extent[1]) / f64::from(info.height);
@@ -328,6 +334,9 @@ mod tests {
             .expect("request");
         let (status, body) = call(state, request).await;
         assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE);
-        assert!(body["error"].as_str().expect("error").contains("three sensors"));
+        assert!(body["error"]
+            .as_str()
+            .expect("error")
+            .contains("three sensors"));
     }
 }

@@ -117,7 +117,9 @@ impl StaticInformation {
         }
         // D^-1 = [[pp, -tp], [-tp, tt]] / det; B = [[xt, xp], [yt, yp]].
         let (it, ip, itp) = (self.pp / det, self.tt / det, -self.tp / det);
-        let q = |a1: f64, a2: f64, b1: f64, b2: f64| a1 * b1 * it + (a1 * b2 + a2 * b1) * itp + a2 * b2 * ip;
+        let q = |a1: f64, a2: f64, b1: f64, b2: f64| {
+            a1 * b1 * it + (a1 * b2 + a2 * b1) * itp + a2 * b2 * ip
+        };
         Some(Matrix2::new(
             self.xx - q(self.xt, self.xp, self.xt, self.xp),
             self.xy - q(self.xt, self.xp, self.yt, self.yp),
