@@ -13,7 +13,6 @@ use nalgebra::{Matrix2, Vector2};
 use super::PlanError;
 use crate::config::{Config, SolverConfig};
 use crate::solver::fisher::StaticInformation;
-use crate::solver::geometry::eigen_sym2;
 use crate::solver::{drms, paper, wls, Window};
 
 /// A regular grid of square cells.
@@ -355,7 +354,10 @@ pub fn circular95_radius(cov: &Matrix2<f64>) -> f64 {
             .map(|k| radius_for_ratio(k as f64 / (R95_TABLE_LEN - 1) as f64))
             .collect()
     });
-    let (l1, l2, _) = eigen_sym2(cov);
+    // The eigenvalues alone (no eigenvector: this runs once per cell).
+    let (a, b, d) = (cov[(0, 0)], 0.5 * (cov[(0, 1)] + cov[(1, 0)]), cov[(1, 1)]);
+    let (mean, radius) = (0.5 * (a + d), (0.5 * (a - d)).hypot(b));
+    let (l1, l2) = (mean + radius, mean - radius);
     let s1 = l1.max(0.0).sqrt();
     if !(s1 > 0.0) {
         return 0.0;
@@ -409,6 +411,14 @@ fn radius_for_ratio(q: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::solver::fisher::crlb_static;
+
+    #[test]
+    fn circular_radius_depends_on_the_eigenvalues_only() {
+        let c = Matrix2::new(5.0, 2.0, 2.0, 3.0);
+        let (l1, l2, _) = crate::solver::geometry::eigen_sym2(&c);
+        let diag = circular95_radius(&Matrix2::new(l1, 0.0, 0.0, l2));
+        assert!((circular95_radius(&c) - diag).abs() < 1e-12);
+    }
 
     #[test]
     fn circular_radius_spans_a_line_and_a_circle() {
