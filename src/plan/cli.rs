@@ -182,6 +182,11 @@ fn coverage(a: &CoverageArgs) -> Result<()> {
     let started = Instant::now();
     let map = map_for(&cfg, &active, cells, a.paper, a.threads)?;
     let elapsed = started.elapsed();
+    if let Some(note) =
+        super::topology::collinear_note(&ActiveSet::from_config(&cfg, Some(&active)).positions_m)
+    {
+        println!("note: {note}");
+    }
     let ids: Vec<&str> = active
         .iter()
         .map(|&i| cfg.network.ids[i].as_str())

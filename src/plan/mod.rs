@@ -23,8 +23,6 @@ pub mod topology;
 pub enum PlanError {
     #[error("too few sensors: a position needs {needed}, the set has {got}")]
     TooFewSensors { needed: usize, got: usize },
-    #[error("all {count} sensors lie on one line: no position can be fixed anywhere")]
-    Collinear { count: usize },
     #[error(
         "the threshold {threshold_m} m is unreachable: with every sensor on, {achieved_share:.1} % \
          of the demand meets it (best error {best_m:.3} m), {required_share:.1} % is required"

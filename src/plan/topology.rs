@@ -1,9 +1,10 @@
 //! Where a sensor geometry is singular or nearly so (the paper's topological
-//! analysis, with the corrections of method notes §2.9): a set whose sensors are
-//! all collinear fixes nothing; for a trio, the line through any two sensors
-//! (beyond them the pair's swept angle is 0 or pi) and the circle through all
-//! three (the "danger circle" of resection, where the two position circles
-//! coincide) are singular. Larger sets are singular only where the map's
+//! analysis, with the corrections of method notes §2.9): fewer than three
+//! sensors fix nothing; sensors all on one line fix every position off that line
+//! (the oriented swept angles tell its sides apart) but none on it; for a trio,
+//! the circle through all three (the "danger circle" of resection, where the two
+//! position circles coincide) is singular, and on the lines through its pairs the
+//! paper's circles do not exist. Larger sets are singular only where the map's
 //! dilution says so, so the map marks cells above `plan.singular_hdop` too.
 
 use nalgebra::Vector2;
@@ -28,8 +29,7 @@ pub struct Topology {
     pub lines: Vec<(Vector2<f64>, Vector2<f64>)>,
 }
 
-/// Rejects a set that can fix no position: fewer than three sensors, or all on
-/// one line.
+/// Rejects a set that can fix no position: fewer than three sensors.
 pub fn check_set(sensors_m: &[Vector2<f64>]) -> Result<(), PlanError> {
     if sensors_m.len() < 3 {
         return Err(PlanError::TooFewSensors {
@@ -37,12 +37,18 @@ pub fn check_set(sensors_m: &[Vector2<f64>]) -> Result<(), PlanError> {
             got: sensors_m.len(),
         });
     }
-    if collinear(sensors_m) {
-        return Err(PlanError::Collinear {
-            count: sensors_m.len(),
-        });
-    }
     Ok(())
+}
+
+/// A note for the user when the sensors are all on one line.
+#[must_use]
+pub fn collinear_note(sensors_m: &[Vector2<f64>]) -> Option<String> {
+    (sensors_m.len() >= 3 && collinear(sensors_m)).then(|| {
+        format!(
+            "all {} sensors lie on one line: positions on that line (and its extension) cannot be fixed",
+            sensors_m.len()
+        )
+    })
 }
 
 /// Whether the points lie on one line (to a millionth of their extent).
@@ -85,6 +91,18 @@ pub fn circumcircle(a: Vector2<f64>, b: Vector2<f64>, c: Vector2<f64>) -> Option
 #[must_use]
 pub fn topology(sensors_m: &[Vector2<f64>]) -> Topology {
     let mut t = Topology::default();
+    if sensors_m.len() >= 3 && collinear(sensors_m) {
+        let (a, b) = (sensors_m[0], sensors_m[sensors_m.len() - 1]);
+        let far = sensors_m
+            .iter()
+            .max_by(|p, q| (*p - a).norm().total_cmp(&(*q - a).norm()))
+            .copied()
+            .unwrap_or(b);
+        if (far - a).norm() > 0.0 {
+            t.lines.push((a, (far - a) / (far - a).norm()));
+        }
+        return t;
+    }
     if let [a, b, c] = sensors_m {
         t.danger_circles.extend(circumcircle(*a, *b, *c));
         for (p, q) in [(a, b), (b, c), (a, c)] {
@@ -102,16 +120,26 @@ mod tests {
     use super::*;
 
     #[test]
-    fn collinear_sensors_are_rejected_with_a_clear_error() {
+    fn collinear_sensors_fix_positions_off_their_line_only() {
         let s = [
             Vector2::new(0.0, 0.0),
             Vector2::new(300.0, 0.0),
             Vector2::new(600.0, 0.0),
             Vector2::new(900.0, 0.0),
         ];
-        let e = check_set(&s).expect_err("collinear");
-        assert_eq!(e, PlanError::Collinear { count: 4 });
-        assert!(e.to_string().contains("on one line"), "{e}");
+        assert!(check_set(&s).is_ok());
+        let note = collinear_note(&s).expect("a note");
+        assert!(note.contains("on one line"), "{note}");
+        assert_eq!(topology(&s).lines.len(), 1);
+        let bound = |p| {
+            crate::solver::fisher::crlb_static(&s, &[1e-4; 4], p, 2.4, 2, false)
+                .map(|m| crate::solver::drms(&m))
+        };
+        let off = bound(Vector2::new(450.0, 400.0)).expect("off the line");
+        let on = bound(Vector2::new(1200.0, 0.0)).unwrap_or(f64::INFINITY);
+        assert!(on > 1e3 * off, "{on} vs {off}");
+        assert!(collinear_note(&s[..3]).is_some());
+        assert!(collinear_note(&[s[0], s[1], Vector2::new(0.0, 300.0)]).is_none());
     }
 
     #[test]

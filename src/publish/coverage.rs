@@ -152,7 +152,6 @@ fn render(cfg: &Config, online: &[usize], kind: Kind) -> Result<Rendered, PlanEr
 fn unavailable(e: &PlanError) -> ApiError {
     ApiError::Unavailable(match e {
         PlanError::TooFewSensors { .. } => "fewer than three sensors online: no coverage",
-        PlanError::Collinear { .. } => "the sensors online are collinear: no coverage",
         _ => "the coverage map could not be rendered",
     })
 }
