@@ -473,6 +473,8 @@ pub struct Config {
     pub tracking: TrackingConfig,
     /// The operator page (`[dashboard]`).
     pub dashboard: DashboardConfig,
+    /// Network planning and the expenditure model (`[plan]`, `[cost]`).
+    pub plan: crate::plan::settings::PlanSettings,
 }
 
 fn check_positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
@@ -530,8 +532,10 @@ impl Config {
             Some(v) => v.try_into()?,
             None => dashboard::RawDashboard::default(),
         };
+        let plan = crate::plan::settings::PlanSettings::take_from(&mut table)?;
         let raw: RawConfig = toml::Value::Table(table).try_into()?;
         let mut config = Self::validate(raw)?;
+        config.plan = plan;
         config.server = ServerConfig::validate(&raw_server)?;
         config.tracking = TrackingConfig::validate(&raw_tracking)?;
         config.dashboard = DashboardConfig::validate(&raw_dashboard)?;
@@ -605,6 +609,7 @@ impl Config {
             server: ServerConfig::validate(&RawServer::default())?,
             tracking: TrackingConfig::validate(&RawTracking::default())?,
             dashboard: DashboardConfig::default(),
+            plan: crate::plan::settings::PlanSettings::default(),
         })
     }
 }
