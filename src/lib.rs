@@ -54,6 +54,7 @@ pub mod engine;
 pub mod evaluate;
 pub mod feed;
 pub mod geo;
+pub mod integrity;
 pub mod ingest;
 pub mod loadtest;
 pub mod metrics;

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use nalgebra::Vector2;
 
 use crate::config::{Config, Method};
+use crate::integrity::IntegrityMonitor;
 use crate::model::{EmitterId, Hit, SensorIndex, NS_PER_S};
 use crate::solver::{self, Hint, Observation, RatePrior, Solution, SolveError, Window};
 use crate::sweep::{Grouped, Grouper, Pending, Rejection, StoredHit};
@@ -30,6 +31,9 @@ pub struct Fix {
     pub excluded: Vec<StoredHit>,
     /// Hits the fix used.
     pub hits_used: usize,
+    /// Sensors the integrity monitor ([`crate::integrity`]) had excluded, whose
+    /// hits in the window (listed in `excluded` too) the fix left out.
+    pub excluded_sensors: Vec<SensorIndex>,
 }
 
 /// A window that gave no position, and why.
@@ -139,6 +143,11 @@ pub struct Pipeline {
     utm_zone: Arc<str>,
     obs: Vec<Observation>,
     scratch: Vec<Observation>,
+    integrity: IntegrityMonitor,
+    /// The window's hits without those of excluded sensors, and those left out.
+    kept: Vec<StoredHit>,
+    left_out: Vec<StoredHit>,
+    probe_obs: Vec<Observation>,
 }
 
 impl Pipeline {
@@ -150,6 +159,7 @@ impl Pipeline {
             .to_geodetic(Vector2::zeros())
             .map_or(f64::NAN, |(lat, _)| lat);
         let utm_zone = Arc::from(config.network.frame.zone_label(centre_lat));
+        let n_sensors = config.network.len();
         Self {
             grouper: Grouper::new(config.grouping.clone(), config.radar.clone()),
             method,
@@ -159,6 +169,10 @@ impl Pipeline {
             utm_zone,
             obs: Vec::new(),
             scratch: Vec::new(),
+            integrity: IntegrityMonitor::new(n_sensors),
+            probe_obs: Vec::new(),
+            kept: Vec::new(),
+            left_out: Vec::new(),
         }
     }
 
@@ -200,10 +214,23 @@ impl Pipeline {
             Grouped::Window(view) => view,
         };
         let net = &self.config.network;
-        let hits = view.hits;
+        let all_hits = view.hits;
+        // Hits of sensors the integrity monitor excluded are left out.
+        let (hits, sweep_start) = if self.integrity.any_excluded() {
+            split_excluded(
+                &self.integrity,
+                all_hits,
+                view.sweep_start,
+                &mut self.kept,
+                &mut self.left_out,
+            )
+        } else {
+            self.left_out.clear();
+            (all_hits, view.sweep_start)
+        };
         let reference = match self.method {
             Method::Wls => hits,
-            Method::Paper | Method::PaperPrinted => &hits[view.sweep_start..],
+            Method::Paper | Method::PaperPrinted => &hits[sweep_start..],
         };
         let t_ref_ns = mean_ns(reference);
         self.obs.clear();
@@ -240,7 +267,7 @@ impl Pipeline {
             self.config.radar.known_period_s.is_none() && antenna.want_sample();
         let window = Window {
             obs: &self.obs,
-            sweep_start: view.sweep_start,
+            sweep_start,
             period_s: view.period_s,
             period_known: view.period_known,
             hint,
@@ -255,6 +282,31 @@ impl Pipeline {
             &self.config.solver,
             &mut self.scratch,
         );
+        let pushed = StoredHit {
+            sensor: hit.sensor,
+            t_ns: hit.t_ns,
+        };
+        if let Ok(solution) = &result {
+            judge(&mut self.integrity, hits, solution, pushed, t_ref_ns);
+        }
+        if self.left_out.contains(&pushed) {
+            let probe = Probe {
+                net,
+                method: self.method,
+                rotation: self.config.radar.rotation,
+                cfg: &self.config.solver,
+            };
+            probe.run(
+                &mut self.integrity,
+                pushed,
+                all_hits,
+                view.sweep_start,
+                &window,
+                t_ref_ns,
+                &mut self.probe_obs,
+                &mut self.scratch,
+            );
+        }
         let sensors_of = |used: &dyn Fn(usize) -> bool| {
             let mut s: Vec<SensorIndex> = Vec::with_capacity(hits.len());
             for (i, h) in hits.iter().enumerate() {
@@ -295,7 +347,15 @@ impl Pipeline {
                     },
                 );
                 let sensors = sensors_of(&|i| solution.uses(i));
-                let excluded = solution.excluded.iter().map(|&i| hits[i]).collect();
+                let mut excluded: Vec<StoredHit> =
+                    solution.excluded.iter().map(|&i| hits[i]).collect();
+                excluded.extend_from_slice(&self.left_out);
+                let mut excluded_sensors: Vec<SensorIndex> = Vec::new();
+                for h in &self.left_out {
+                    if !excluded_sensors.contains(&h.sensor) {
+                        excluded_sensors.push(h.sensor);
+                    }
+                }
                 let hits_used = (0..hits.len()).filter(|&i| solution.uses(i)).count();
                 Ok(Output::Fix(Fix {
                     emitter,
@@ -309,6 +369,7 @@ impl Pipeline {
                     sensors,
                     excluded,
                     hits_used,
+                    excluded_sensors,
                 }))
             }
             Err(error) => Ok(Output::NoFix(NoFix {
@@ -317,6 +378,99 @@ impl Pipeline {
                 error,
                 sensors: sensors_of(&|_| true),
             })),
+        }
+    }
+}
+
+impl Pipeline {
+    /// The integrity monitor's view of every sensor (see [`crate::integrity`]).
+    #[must_use]
+    pub fn integrity(&self) -> &IntegrityMonitor {
+        &self.integrity
+    }
+}
+
+/// Splits a window's hits into those of sensors in use (`kept`) and those of
+/// excluded sensors (`left_out`); returns the kept hits and where their newest
+/// rotation starts.
+fn split_excluded<'a>(
+    integrity: &IntegrityMonitor,
+    hits: &[StoredHit],
+    sweep_start: usize,
+    kept: &'a mut Vec<StoredHit>,
+    left_out: &mut Vec<StoredHit>,
+) -> (&'a [StoredHit], usize) {
+    kept.clear();
+    left_out.clear();
+    let mut kept_sweep_start = 0;
+    for (i, h) in hits.iter().enumerate() {
+        if integrity.is_excluded(h.sensor) {
+            left_out.push(*h);
+        } else {
+            if i < sweep_start {
+                kept_sweep_start += 1;
+            }
+            kept.push(*h);
+        }
+    }
+    (kept.as_slice(), kept_sweep_start)
+}
+
+/// Feeds the solved window's verdict on the hit that completed it to the monitor:
+/// bad when the integrity test excluded it. Each hit is judged once, in the window
+/// it completed, so one stray hit is one bad sample, however many later windows
+/// hold it.
+fn judge(
+    integrity: &mut IntegrityMonitor,
+    hits: &[StoredHit],
+    solution: &Solution,
+    pushed: StoredHit,
+    t_ns: i64,
+) {
+    if let Some(j) = hits.iter().rposition(|h| *h == pushed) {
+        integrity.observe(pushed.sensor, solution.excluded.contains(&j), t_ns);
+    }
+}
+
+/// What a probe solve needs of the pipeline.
+struct Probe<'a> {
+    net: &'a crate::config::Network,
+    method: Method,
+    rotation: crate::config::Rotation,
+    cfg: &'a crate::config::SolverConfig,
+}
+
+impl Probe<'_> {
+    /// Solves the window again with the hits of its excluded sensors, when the hit
+    /// that completed it is one of theirs, and feeds the verdict on that hit to the
+    /// monitor. The probe's solution is evidence only; it is never published.
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &self,
+        integrity: &mut IntegrityMonitor,
+        pushed: StoredHit,
+        all_hits: &[StoredHit],
+        sweep_start: usize,
+        window: &Window<'_>,
+        t_ref_ns: i64,
+        obs: &mut Vec<Observation>,
+        scratch: &mut Vec<Observation>,
+    ) {
+        obs.clear();
+        obs.extend(all_hits.iter().map(|h| Observation {
+            sensor: h.sensor,
+            pos_m: self.net.position(h.sensor),
+            t_s: (h.t_ns - t_ref_ns) as f64 / NS_PER_S,
+            sigma_s: self.net.timing_sigma_s[h.sensor.get()],
+        }));
+        let full = Window {
+            obs,
+            sweep_start,
+            want_antenna_sample: false,
+            ..*window
+        };
+        if let Ok(solution) = solver::solve(&full, self.method, self.rotation, self.cfg, scratch) {
+            judge(integrity, all_hits, &solution, pushed, t_ref_ns);
         }
     }
 }
@@ -390,6 +544,76 @@ mod tests {
             rms(&ccw)
         );
         assert!(rms(&ccw) < 0.5, "{}", rms(&ccw));
+    }
+
+    #[test]
+    fn a_sensor_with_a_one_millisecond_clock_offset_is_excluded_within_a_few_rotations() {
+        let r3 = SensorIndex(2);
+        let (without_fixes, without) = run_filtered(300.0, |_| {}, |h| h.sensor != r3);
+        let (fixes, errors) = run(300.0, |sc| {
+            sc.simulation.clock_offsets_s[r3.get()] = 1e-3;
+        });
+        let first = fixes
+            .iter()
+            .position(|f| f.excluded_sensors.contains(&r3))
+            .expect("R3 excluded");
+        // Latency from the first fix whose window held an R3 hit, in rotations of
+        // the slowest radar of the scenario (2.5 s).
+        let seen = fixes
+            .iter()
+            .find(|f| f.sensors.contains(&r3) || f.excluded.iter().any(|h| h.sensor == r3))
+            .map_or(i64::MAX, |f| f.t_ns);
+        let rotations = (fixes[first].t_ns - seen) as f64 / 1e9 / 2.5;
+        eprintln!("R3 excluded {rotations:.1} rotations after its first hit in a fix");
+        assert!(rotations < 4.0, "{rotations}");
+        // Once out it stays out: every later fix leaves it out.
+        let later = &fixes[first..];
+        assert!(later
+            .iter()
+            .all(|f| !f.sensors.contains(&r3) && f.excluded_sensors.contains(&r3)
+                || !f.excluded.iter().any(|h| h.sensor == r3)));
+        // Accuracy from two rotations after the exclusion on, once the windows that
+        // held R3 hits from before it have passed.
+        let t0 = fixes[first].t_ns + 5_000_000_000;
+        let after: Vec<f64> = fixes
+            .iter()
+            .zip(&errors)
+            .filter(|(f, _)| f.t_ns > t0)
+            .map(|(_, e)| *e)
+            .collect();
+        let baseline: Vec<f64> = without_fixes
+            .iter()
+            .zip(&without)
+            .filter(|(f, _)| f.t_ns > t0)
+            .map(|(_, e)| *e)
+            .collect();
+        eprintln!(
+            "RMS after exclusion {:.3} m, without R3 {:.3} m ({} and {} fixes)",
+            rms(&after),
+            rms(&baseline),
+            after.len(),
+            baseline.len()
+        );
+        assert!(
+            rms(&after) < 1.05 * rms(&baseline),
+            "after exclusion {} without R3 {}",
+            rms(&after),
+            rms(&baseline)
+        );
+        assert!(after.len() as f64 > 0.95 * baseline.len() as f64);
+    }
+
+    #[test]
+    fn healthy_sensors_are_never_excluded() {
+        let (fixes, _) = run_filtered(
+            900.0,
+            |sc| sc.simulation.spurious_rate_hz = 0.05,
+            |_| true,
+        );
+        assert!(fixes.len() > 3000);
+        if let Some(f) = fixes.iter().find(|f| !f.excluded_sensors.is_empty()) {
+            panic!("{:?} excluded at {} of {}", f.excluded_sensors, f.t_ns, f.emitter);
+        }
     }
 
     #[test]
