@@ -294,22 +294,48 @@ async fn report_status(
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let depth = |queue: &str| metrics.queue_depth.with_label_values(&[queue]);
     let (hits_depth, ws_depth) = (depth("hits"), depth("ws_broadcast"));
+    let mut exclusions_reported = 0_u64;
     loop {
         tokio::select! {
             () = shutdown.cancelled() => return,
             _ = tick.tick() => {}
         }
-        let online = snapshots
-            .latest()
-            .sensors
-            .iter()
-            .filter(|s| s.online)
-            .count();
+        let latest = snapshots.latest();
+        let online = latest.sensors.iter().filter(|s| s.online).count();
         let gauge = |n: usize| i64::try_from(n).unwrap_or(i64::MAX);
         metrics.sensors_online.set(gauge(online));
+        exclusions_reported = report_integrity(&latest.sensors, &metrics, exclusions_reported);
         hits_depth.set(gauge(hits.queued()));
         ws_depth.set(gauge(events.len()));
     }
+}
+
+/// Sets the integrity gauges from the merged sensor views and logs a sensor's
+/// exclusion; returns the exclusions counted so far.
+fn report_integrity(
+    sensors: &[crate::sensor_status::SensorView],
+    metrics: &Metrics,
+    reported: u64,
+) -> u64 {
+    let excluded = sensors
+        .iter()
+        .filter(|s| s.health.reason().is_some())
+        .count();
+    metrics
+        .sensors_excluded
+        .set(i64::try_from(excluded).unwrap_or(i64::MAX));
+    let total: u64 = sensors.iter().map(|s| s.health.exclusions).sum();
+    if total > reported {
+        metrics.sensor_exclusions.inc_by(total - reported);
+        for s in sensors.iter().filter(|s| s.health.reason().is_some()) {
+            tracing::warn!(
+                sensor = s.sensor.get(),
+                score = s.health.score,
+                "integrity monitor excludes a sensor: its hits fail the solver's integrity test"
+            );
+        }
+    }
+    total.max(reported)
 }
 
 /// Resolves when the process gets SIGINT (Ctrl-C) or SIGTERM.

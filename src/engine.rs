@@ -125,6 +125,7 @@ pub fn merge(parts: &[Arc<Snapshot>]) -> Arc<Snapshot> {
                         (a, b) => a.or(b),
                     };
                     s.last_hit_t_ns = s.last_hit_t_ns.max(p.last_hit_t_ns);
+                    s.health = s.health.worse(p.health);
                 }
             }
             Arc::new(Snapshot {
@@ -346,8 +347,20 @@ impl Engine {
         Some(Snapshot {
             taken_at_ns: now_ns,
             vessels: self.published.clone(),
-            sensors: self.sensors.views(now_ns).collect(),
+            sensors: self
+                .sensors
+                .views(now_ns)
+                .map(|mut v| {
+                    v.health = self.pipeline.integrity().health(v.sensor);
+                    v
+                })
+                .collect(),
         })
+    }
+
+    /// The integrity monitor's view of every sensor, in network order.
+    pub fn sensor_health(&self) -> impl Iterator<Item = crate::integrity::SensorHealth> + '_ {
+        self.pipeline.integrity().healths()
     }
 }
 

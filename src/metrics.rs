@@ -45,6 +45,17 @@ pub struct Metrics {
     pub tcp_connections: IntGauge,
     pub tcp_connections_rejected: IntCounter,
     pub http_hit_requests: IntCounter,
+    /// Sensors the integrity monitor currently leaves out (any engine shard).
+    pub sensors_excluded: IntGauge,
+    /// Times a sensor was excluded by the integrity monitor.
+    pub sensor_exclusions: IntCounter,
+    /// Rows the recorder committed, by kind (`hit`, `fix`, `nofix`, `expiry`).
+    pub recording_rows: IntCounterVec,
+    /// Entries the recorder lost, by reason (`queue_full`, `write_error`).
+    pub recording_dropped: IntCounterVec,
+    pub recording_commit_seconds: Histogram,
+    /// Rows deleted by retention (age or size).
+    pub recording_pruned_rows: IntCounter,
 }
 
 /// Label values of [`Metrics::hits_rejected`] for rejections outside the core.
@@ -169,6 +180,33 @@ impl Metrics {
             http_hit_requests: reg!(IntCounter::new(
                 "http_hit_requests_total",
                 "POST /api/v1/hits requests."
+            )?),
+            sensors_excluded: reg!(IntGauge::new(
+                "sensors_excluded",
+                "Sensors the integrity monitor currently excludes from every fix."
+            )?),
+            sensor_exclusions: reg!(IntCounter::new(
+                "sensor_exclusions_total",
+                "Times the integrity monitor excluded a sensor."
+            )?),
+            recording_rows: reg!(counter_vec(
+                "recording_rows_total",
+                "Rows the recorder committed to its database, by kind.",
+                &["kind"]
+            )?),
+            recording_dropped: reg!(counter_vec(
+                "recording_dropped_total",
+                "Entries the recorder lost, by reason (queue_full, write_error).",
+                &["reason"]
+            )?),
+            recording_commit_seconds: reg!(histogram(
+                "recording_commit_seconds",
+                "Time one batched recording transaction took to write and commit.",
+                exponential_buckets(1e-4, 2.0, 16)?
+            )?),
+            recording_pruned_rows: reg!(IntCounter::new(
+                "recording_pruned_rows_total",
+                "Recorded rows deleted by retention (age or size)."
             )?),
             registry,
         };

@@ -22,7 +22,14 @@ pub struct EllipseRecord {
 pub struct ExcludedRecord<'a> {
     pub sensor: &'a str,
     pub t_ns: i64,
+    /// `sensor_excluded` when the hit was left out because the integrity monitor
+    /// had excluded its sensor; absent when the window's own test excluded it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<&'static str>,
 }
+
+/// [`ExcludedRecord::reason`] of a hit whose sensor the integrity monitor excluded.
+pub const EXCLUDED_BY_SENSOR_HEALTH: &str = "sensor_excluded";
 
 /// A `fix` line.
 #[derive(Debug, Serialize)]
@@ -194,6 +201,10 @@ impl<'a> FixRecord<'a> {
                 .map(|h| ExcludedRecord {
                     sensor: net.id(h.sensor),
                     t_ns: h.t_ns,
+                    reason: fix
+                        .excluded_sensors
+                        .contains(&h.sensor)
+                        .then_some(EXCLUDED_BY_SENSOR_HEALTH),
                 })
                 .collect(),
         }

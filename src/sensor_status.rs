@@ -33,6 +33,9 @@ pub struct SensorView {
     /// Exponentially weighted hit rate, hits per second.
     pub rate_hz: f64,
     pub online: bool,
+    /// What the integrity monitor makes of the sensor's hits (set by the engine,
+    /// which owns the monitor; healthy here).
+    pub health: crate::integrity::SensorHealth,
 }
 
 /// The status of every sensor of a network.
@@ -77,6 +80,7 @@ impl SensorStatus {
                 last_hit_t_ns: s.last_hit_t_ns,
                 rate_hz: decayed(s.rate_hz, s.rate_at_ns, now_ns),
                 online: age.is_some_and(|a| a <= self.offline_after_ns),
+                health: crate::integrity::SensorHealth::default(),
             }
         })
     }

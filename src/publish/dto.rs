@@ -88,6 +88,15 @@ pub struct SensorRecord<'a> {
     pub last_hit_age_s: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub last_hit_t_ns: Option<i64>,
+    /// `healthy`, or `excluded` when the integrity monitor leaves its hits out.
+    pub health: &'static str,
+    /// Why it is excluded (a fixed label), when it is.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub health_reason: Option<&'static str>,
+    /// Weighted share of its recent hits the solver's integrity test excluded, 0..1.
+    pub health_score: f64,
+    /// Times the monitor has excluded it.
+    pub exclusions: u64,
 }
 
 /// One point of a vessel's recent track.
@@ -286,6 +295,10 @@ impl Views {
                     rate_hz: s.rate_hz,
                     last_hit_age_s: s.last_received_age_ns.map(|a| a as f64 / NS_PER_S),
                     last_hit_t_ns: s.last_hit_t_ns,
+                    health: s.health.state.as_str(),
+                    health_reason: s.health.reason(),
+                    health_score: s.health.score,
+                    exclusions: s.health.exclusions,
                 }
             })
             .collect()
