@@ -6,6 +6,7 @@
 
 use std::collections::HashMap;
 use std::path::Path;
+use std::sync::Arc;
 
 use nalgebra::Vector2;
 use serde::Deserialize;
@@ -466,6 +467,12 @@ pub struct Config {
     pub server: ServerConfig,
     /// The per-vessel motion filter (`[tracking]`).
     pub tracking: TrackingConfig,
+    /// The SQLite recording of hits and fixes (`[recording]`).
+    pub recording: RecordingConfig,
+    /// The effective configuration as TOML (the file with its environment
+    /// overrides, scenario tables removed), which a recording keeps so that replay
+    /// needs no other file; empty for a config not made from TOML text.
+    pub source_toml: Arc<str>,
 }
 
 fn check_positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
@@ -511,6 +518,7 @@ impl Config {
         for key in SCENARIO_KEYS {
             table.remove(key);
         }
+        let source_toml: Arc<str> = toml::to_string(&table).unwrap_or_default().into();
         let raw_server: RawServer = match table.remove("server") {
             Some(v) => v.try_into()?,
             None => RawServer::default(),
@@ -519,10 +527,16 @@ impl Config {
             Some(v) => v.try_into()?,
             None => RawTracking::default(),
         };
+        let raw_recording: RawRecording = match table.remove(RECORDING_KEY) {
+            Some(v) => v.try_into()?,
+            None => RawRecording::default(),
+        };
         let raw: RawConfig = toml::Value::Table(table).try_into()?;
         let mut config = Self::validate(raw)?;
         config.server = ServerConfig::validate(&raw_server)?;
         config.tracking = TrackingConfig::validate(&raw_tracking)?;
+        config.recording = RecordingConfig::validate(&raw_recording)?;
+        config.source_toml = source_toml;
         Ok(config)
     }
 
@@ -592,6 +606,8 @@ impl Config {
             ),
             server: ServerConfig::validate(&RawServer::default())?,
             tracking: TrackingConfig::validate(&RawTracking::default())?,
+            recording: RecordingConfig::validate(&RawRecording::default())?,
+            source_toml: Arc::from(""),
         })
     }
 }
@@ -894,6 +910,154 @@ pub fn apply_env_overrides(
     Ok(())
 }
 
+// ---------------------------------------------------------------------------
+// The recording of hits and fixes: `[recording]`, optional.
+
+/// Top-level key of the recording section, parsed on its own like [`DAEMON_KEYS`].
+pub const RECORDING_KEY: &str = "recording";
+
+/// `[recording]` as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawRecording {
+    pub enabled: bool,
+    pub path: String,
+    pub max_age_s: f64,
+    pub max_size_mb: f64,
+    pub commit_interval_ms: u64,
+    pub queue_capacity: usize,
+    pub prune_interval_s: f64,
+}
+
+impl Default for RawRecording {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            path: "beamfix-recording.sqlite".to_owned(),
+            max_age_s: 604_800.0,
+            max_size_mb: 1024.0,
+            commit_interval_ms: 250,
+            queue_capacity: 131_072,
+            prune_interval_s: 60.0,
+        }
+    }
+}
+
+/// The recording, validated.
+#[derive(Debug, Clone)]
+pub struct RecordingConfig {
+    pub enabled: bool,
+    pub path: std::path::PathBuf,
+    /// Rows older than this (by the wall clock when recorded) are deleted;
+    /// `None`: kept whatever their age.
+    pub max_age: Option<std::time::Duration>,
+    /// Live data is kept under this size by deleting the oldest rows; `None`: no
+    /// limit.
+    pub max_size_bytes: Option<u64>,
+    /// A batch is committed at least this often (at most 1 s, the most a kill -9
+    /// may lose).
+    pub commit_interval: std::time::Duration,
+    /// Entries waiting for the recorder thread; more are dropped and counted.
+    pub queue_capacity: usize,
+    pub prune_interval: std::time::Duration,
+}
+
+impl RecordingConfig {
+    pub fn validate(raw: &RawRecording) -> Result<Self, ConfigError> {
+        let non_negative = |key: &'static str, value: f64| {
+            if value.is_finite() && value >= 0.0 {
+                Ok(value)
+            } else {
+                Err(ConfigError::OutOfRange {
+                    key,
+                    requirement: "zero (no limit) or a positive number",
+                    value,
+                })
+            }
+        };
+        let max_age_s = non_negative("recording.max_age_s", raw.max_age_s)?;
+        let max_size_mb = non_negative("recording.max_size_mb", raw.max_size_mb)?;
+        check_positive("recording.prune_interval_s", raw.prune_interval_s)?;
+        if !(1..=1000).contains(&raw.commit_interval_ms) {
+            return Err(ConfigError::OutOfRange {
+                key: "recording.commit_interval_ms",
+                requirement: "between 1 and 1000",
+                value: raw.commit_interval_ms as f64,
+            });
+        }
+        if raw.queue_capacity == 0 {
+            return Err(ConfigError::OutOfRange {
+                key: "recording.queue_capacity",
+                requirement: "at least 1",
+                value: 0.0,
+            });
+        }
+        if raw.enabled && raw.path.is_empty() {
+            return Err(ConfigError::OutOfRange {
+                key: "recording.path",
+                requirement: "a file path when recording is enabled",
+                value: 0.0,
+            });
+        }
+        Ok(Self {
+            enabled: raw.enabled,
+            path: raw.path.clone().into(),
+            max_age: (max_age_s > 0.0).then(|| std::time::Duration::from_secs_f64(max_age_s)),
+            max_size_bytes: (max_size_mb > 0.0).then(|| (max_size_mb * 1_048_576.0) as u64),
+            commit_interval: std::time::Duration::from_millis(raw.commit_interval_ms),
+            queue_capacity: raw.queue_capacity,
+            prune_interval: std::time::Duration::from_secs_f64(raw.prune_interval_s),
+        })
+    }
+}
+
+#[cfg(test)]
+mod recording_config_tests {
+    use super::*;
+
+    #[test]
+    fn recording_is_off_by_default_and_the_environment_turns_it_on() {
+        assert!(!Config::embedded_default().expect("default").recording.enabled);
+        let c = Config::from_toml_with_env(
+            EMBEDDED_DEFAULT,
+            [
+                ("BEAMFIX_RECORDING__ENABLED", "true"),
+                ("BEAMFIX_RECORDING__PATH", "/tmp/x.sqlite"),
+                ("BEAMFIX_RECORDING__MAX_AGE_S", "0"),
+            ]
+            .map(|(k, v)| (k.to_owned(), v.to_owned())),
+        )
+        .expect("valid");
+        assert!(c.recording.enabled);
+        assert_eq!(c.recording.path, std::path::Path::new("/tmp/x.sqlite"));
+        assert_eq!(c.recording.max_age, None);
+        assert_eq!(c.recording.commit_interval.as_millis(), 250);
+    }
+
+    #[test]
+    fn a_commit_interval_over_a_second_is_rejected() {
+        let text = format!("{EMBEDDED_DEFAULT}\n[recording]\ncommit_interval_ms = 2000\n");
+        let err = Config::from_toml(&text).expect_err("invalid");
+        assert!(err.to_string().contains("commit_interval_ms"), "{err}");
+    }
+
+    #[test]
+    fn the_effective_toml_parses_back_to_the_same_core_config() {
+        let c = Config::from_toml_with_env(
+            EMBEDDED_DEFAULT,
+            [("BEAMFIX_SOLVER__MAX_EXCLUSIONS".to_owned(), "1".to_owned())],
+        )
+        .expect("valid");
+        let again = Config::from_toml(&c.source_toml).expect("source parses");
+        assert_eq!(again.solver.max_exclusions, 1);
+        assert_eq!(again.network.ids, c.network.ids);
+        assert_eq!(again.network.positions_m, c.network.positions_m);
+        assert_eq!(again.network.timing_sigma_s, c.network.timing_sigma_s);
+        assert_eq!(format!("{:?}", again.solver), format!("{:?}", c.solver));
+        assert_eq!(format!("{:?}", again.grouping), format!("{:?}", c.grouping));
+    }
+}
+
 #[cfg(test)]
 mod daemon_config_tests {
     use super::*;
@@ -989,6 +1153,7 @@ mod shipped_config_tests {
         // built-in default as its value.
         check_every_key(&table, "server", &format!("{:?}", RawServer::default()));
         check_every_key(&table, "tracking", &format!("{:?}", RawTracking::default()));
+        check_every_key(&table, "recording", &format!("{:?}", RawRecording::default()));
         let server: RawServer = table["server"].clone().try_into().expect("[server]");
         assert_eq!(format!("{server:?}"), format!("{:?}", RawServer::default()));
         let tracking: RawTracking = table["tracking"].clone().try_into().expect("[tracking]");

@@ -62,6 +62,7 @@ pub mod model;
 pub mod pipeline;
 pub mod publish;
 pub mod records;
+pub mod recording;
 pub mod sensor_status;
 pub mod sim;
 pub mod solver;
