@@ -99,6 +99,17 @@ pub struct App {
     metrics: Metrics,
     events: broadcast::Sender<Arc<StreamEvent>>,
     addrs: Addrs,
+    /// The recording, when `recording.enabled`: opened at bind so that a bad path
+    /// fails at start.
+    recording: Option<Recording>,
+}
+
+/// An opened recording: the engines' handle, the queue and the database.
+#[derive(Debug)]
+struct Recording {
+    recorder: crate::recording::Recorder,
+    queue: std::sync::mpsc::Receiver<crate::recording::Entry>,
+    store: crate::recording::Store,
 }
 
 impl App {
@@ -124,6 +135,19 @@ impl App {
         };
         let (events, _) = broadcast::channel(server.ws_broadcast_capacity);
         let metrics = Metrics::new().context("metrics registry")?;
+        let recording = if config.recording.enabled {
+            let (recorder, queue, store) =
+                crate::recording::open(&config, &metrics, wall_clock_ns()).with_context(|| {
+                    format!("open recording {}", config.recording.path.display())
+                })?;
+            Some(Recording {
+                recorder,
+                queue,
+                store,
+            })
+        } else {
+            None
+        };
         tracing::info!(
             udp = %addrs.udp,
             tcp = %addrs.tcp,
@@ -143,6 +167,7 @@ impl App {
             metrics,
             events,
             addrs,
+            recording,
         })
     }
 
@@ -192,8 +217,15 @@ impl App {
             shutdown.clone(),
             tasks.clone(),
         ));
+        let recorder = self.recording.map(|r| {
+            let (config, metrics) = (config.clone(), metrics.clone());
+            tasks.spawn_blocking(move || {
+                crate::recording::run(r.store, r.queue, config, metrics, wall_clock_ns);
+            });
+            r.recorder
+        });
         let mut snapshot_rxs = Vec::with_capacity(hit_rxs.len());
-        for hit_rx in hit_rxs {
+        for (shard, hit_rx) in hit_rxs.into_iter().enumerate() {
             let (snapshot_tx, snapshot_rx) = watch::channel(Arc::new(Snapshot::default()));
             snapshot_rxs.push(snapshot_rx);
             let driver = EngineDriver {
@@ -208,6 +240,9 @@ impl App {
                 active_reported: 0,
                 snapshot_due: false,
                 graveyard: Vec::new(),
+                recorder: recorder.clone(),
+                shard: u16::try_from(shard).unwrap_or(u16::MAX),
+                seq: 0,
             };
             // Solving is CPU-bound: each engine gets a thread of its own (from the
             // blocking pool) rather than a runtime worker, so it never delays the
@@ -215,6 +250,9 @@ impl App {
             let runtime = tokio::runtime::Handle::current();
             tasks.spawn_blocking(move || runtime.block_on(driver.run(hit_rx)));
         }
+        // The engines hold the only handles now: the recorder thread ends when they
+        // have drained their queues and stopped.
+        drop(recorder);
         let snapshots = Snapshots::new(snapshot_rxs);
         tasks.spawn(report_status(
             snapshots.clone(),
@@ -408,6 +446,12 @@ struct EngineDriver {
     snapshot_due: bool,
     /// Vessels of replaced snapshots, freed a few at a time.
     graveyard: Vec<Arc<crate::engine::VesselSnapshot>>,
+    /// The recording's queue, when recording.
+    recorder: Option<crate::recording::Recorder>,
+    /// This engine's index among the shards, and its count of hits and expiries
+    /// handed to the pipeline (the recording's order).
+    shard: u16,
+    seq: u64,
 }
 
 impl EngineDriver {
@@ -455,6 +499,9 @@ impl EngineDriver {
         let now_ns = self.clock.ns_at(ingest.received_at);
         let started = Instant::now();
         let step = self.engine.push(&ingest.hit, now_ns, wall_ns);
+        if self.recorder.is_some() {
+            self.record(&ingest.hit, &step, wall_ns);
+        }
         let listening = self.events.receiver_count() > 0;
         match step {
             Step::Rejected(r) => self.metrics.reject(ingest.transport, r.reason()),
@@ -585,8 +632,62 @@ impl EngineDriver {
         self.graveyard.truncate(keep);
     }
 
+    /// Hands the recorder a hit the pipeline saw and the line it led to.
+    fn record(&mut self, hit: &crate::model::Hit, step: &Step, wall_ns: i64) {
+        use crate::recording::{fix_line, nofix_line, Entry, OutputKind};
+        let Some(recorder) = &self.recorder else {
+            return;
+        };
+        let rejected = match step {
+            // Never reached the pipeline: not part of what replay re-runs.
+            Step::AheadOfClock { .. } => return,
+            Step::Rejected(r) => Some(r.reason()),
+            _ => None,
+        };
+        let (shard, seq) = (self.shard, self.seq);
+        self.seq += 1;
+        recorder.record(Entry::Hit {
+            shard,
+            seq,
+            wall_ns,
+            hit: hit.clone(),
+            rejected,
+        });
+        let net = &self.engine.config().network;
+        let output = match step {
+            Step::Fix { emitter, .. } => self.engine.last_fix(emitter).map(|f| {
+                (OutputKind::Fix, f.emitter.clone(), f.t_ns, fix_line(f, net))
+            }),
+            Step::NoFix { emitter } => self.engine.last_nofix(emitter).map(|n| {
+                (OutputKind::NoFix, n.emitter.clone(), n.t_ns, nofix_line(n, net))
+            }),
+            _ => None,
+        };
+        if let Some((kind, emitter, t_ns, line)) = output {
+            recorder.record(Entry::Output {
+                shard,
+                seq,
+                wall_ns,
+                kind,
+                emitter,
+                t_ns,
+                line,
+            });
+        }
+    }
+
     fn expire(&mut self) {
-        let gone = self.engine.expire(self.clock.now_ns(), wall_clock_ns());
+        let wall_ns = wall_clock_ns();
+        let gone = self.engine.expire(self.clock.now_ns(), wall_ns);
+        if let (Some(recorder), Some(data_ns)) = (&self.recorder, self.engine.take_core_expiry()) {
+            recorder.record(crate::recording::Entry::Expiry {
+                shard: self.shard,
+                seq: self.seq,
+                wall_ns,
+                data_ns,
+            });
+            self.seq += 1;
+        }
         for emitter in &gone {
             self.metrics.tracks_expired.inc();
             tracing::info!(emitter = %emitter, "track expired");

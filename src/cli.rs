@@ -41,6 +41,11 @@ pub enum Command {
     /// Run the daemon on the embedded Rhine scenario, fed live by the simulator
     /// over UDP and TCP.
     Demo(DemoArgs),
+    /// Re-run a recording's hits through the pipeline and check that every
+    /// recorded fix and no-fix comes out byte for byte.
+    Replay(crate::recording::command::ReplayArgs),
+    /// Write a time range of a recording (hits, or fixes and no-fixes) as NDJSON.
+    Export(crate::recording::command::ExportArgs),
 }
 
 /// Listen addresses that override `[server]` (port 0 picks a free port).

@@ -153,6 +153,9 @@ pub struct Engine {
     round_open: bool,
     published: Arc<BTreeMap<EmitterId, Arc<VesselSnapshot>>>,
     newest_hit_ns: Option<i64>,
+    /// Data time of the last expiry that made the pipeline forget emitters, until
+    /// taken (the recording keeps it, for replay).
+    core_expired_at_ns: Option<i64>,
 }
 
 impl Engine {
@@ -171,6 +174,7 @@ impl Engine {
             round_open: false,
             published: Arc::default(),
             newest_hit_ns: None,
+            core_expired_at_ns: None,
             config,
         }
     }
@@ -267,7 +271,9 @@ impl Engine {
     pub fn expire(&mut self, now_ns: i64, wall_ns: i64) -> Vec<EmitterId> {
         if let Some(newest) = self.newest_hit_ns {
             let cap = wall_ns.saturating_add(self.config.server.max_clock_ahead_ns);
-            self.pipeline.expire(newest.min(cap));
+            if self.pipeline.expire(newest.min(cap)) > 0 {
+                self.core_expired_at_ns = Some(newest.min(cap));
+            }
         }
         let mut gone = self.tracker.expire(now_ns);
         let limit = self.config.tracking.expire_after_ns;
@@ -291,6 +297,13 @@ impl Engine {
         // A removed vessel still listed as dirty is skipped by the snapshot.
         self.removed.extend(gone.iter().cloned());
         gone
+    }
+
+    /// The data time at which the last [`Engine::expire`] made the pipeline forget
+    /// emitters, once: replaying the same expiry between the same hits gives the
+    /// same fixes.
+    pub fn take_core_expiry(&mut self) -> Option<i64> {
+        self.core_expired_at_ns.take()
     }
 
     /// A snapshot at process time `now_ns`, rebuilding only vessels that changed.

@@ -34,6 +34,8 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::MemoryChild(a)) => beamfix::loadtest::memory_child(a),
         Command::Serve(a) => cli::serve(a),
         Command::Demo(a) => cli::demo(a),
+        Command::Replay(a) => beamfix::recording::command::replay(a),
+        Command::Export(a) => beamfix::recording::command::export(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,6 +13,7 @@
 //! shard in the engine's order, with the configuration the run recorded, and
 //! compares each fix and no-fix line with the recorded one byte for byte.
 
+pub mod command;
 pub mod store;
 
 use std::io::Write;
