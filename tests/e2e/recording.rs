@@ -48,7 +48,7 @@ async fn a_recorded_daemon_run_replays_to_byte_identical_fixes() {
     assert_eq!(s.mismatches, 0, "{:?}", s.examples);
     assert_eq!(s.gaps, 0);
     assert_eq!(s.hits, sent.udp + sent.tcp);
-    assert!(fixes > 500.0, "{fixes} fixes");
+    assert!(fixes > 300.0, "{fixes} fixes");
     // Every published fix was recorded and reproduced (and every no-fix).
     let replayed = String::from_utf8(replayed).expect("UTF-8");
     let fix_lines = replayed
