@@ -655,11 +655,17 @@ impl EngineDriver {
         });
         let net = &self.engine.config().network;
         let output = match step {
-            Step::Fix { emitter, .. } => self.engine.last_fix(emitter).map(|f| {
-                (OutputKind::Fix, f.emitter.clone(), f.t_ns, fix_line(f, net))
-            }),
+            Step::Fix { emitter, .. } => self
+                .engine
+                .last_fix(emitter)
+                .map(|f| (OutputKind::Fix, f.emitter.clone(), f.t_ns, fix_line(f, net))),
             Step::NoFix { emitter } => self.engine.last_nofix(emitter).map(|n| {
-                (OutputKind::NoFix, n.emitter.clone(), n.t_ns, nofix_line(n, net))
+                (
+                    OutputKind::NoFix,
+                    n.emitter.clone(),
+                    n.t_ns,
+                    nofix_line(n, net),
+                )
             }),
             _ => None,
         };

@@ -163,6 +163,9 @@ pub enum BenchCommand {
     /// (internal) One measurement of `bench memory`, in a fresh process.
     #[command(hide = true)]
     MemoryChild(crate::loadtest::MemoryChildArgs),
+    /// The daemon as its own process on loopback for a bounded duration at a fixed
+    /// rate: loss, latency and memory per interval (docs/soak.md).
+    Soak(crate::soak::SoakArgs),
 }
 
 #[derive(Debug, Args)]

@@ -1017,7 +1017,12 @@ mod recording_config_tests {
 
     #[test]
     fn recording_is_off_by_default_and_the_environment_turns_it_on() {
-        assert!(!Config::embedded_default().expect("default").recording.enabled);
+        assert!(
+            !Config::embedded_default()
+                .expect("default")
+                .recording
+                .enabled
+        );
         let c = Config::from_toml_with_env(
             EMBEDDED_DEFAULT,
             [
@@ -1153,7 +1158,11 @@ mod shipped_config_tests {
         // built-in default as its value.
         check_every_key(&table, "server", &format!("{:?}", RawServer::default()));
         check_every_key(&table, "tracking", &format!("{:?}", RawTracking::default()));
-        check_every_key(&table, "recording", &format!("{:?}", RawRecording::default()));
+        check_every_key(
+            &table,
+            "recording",
+            &format!("{:?}", RawRecording::default()),
+        );
         let server: RawServer = table["server"].clone().try_into().expect("[server]");
         assert_eq!(format!("{server:?}"), format!("{:?}", RawServer::default()));
         let tracking: RawTracking = table["tracking"].clone().try_into().expect("[tracking]");

@@ -502,6 +502,7 @@ mod tests {
             ("engine.rs", include_str!("engine.rs")),
             ("tracker.rs", include_str!("tracker.rs")),
             ("sensor_status.rs", include_str!("sensor_status.rs")),
+            ("integrity.rs", include_str!("integrity.rs")),
             ("ingest/frame.rs", include_str!("ingest/frame.rs")),
             ("publish/outbox.rs", include_str!("publish/outbox.rs")),
             (

@@ -13,6 +13,8 @@
 //! - [`sweep`]: per-emitter grouping of hits into windows, online period estimate.
 //! - [`solver`]: the paper's method, weighted least squares, Cramér–Rao bound.
 //! - [`pipeline`]: grouping + solving as one state machine (hits in, fixes out).
+//! - [`integrity`]: per-sensor health across fixes and vessels; a sensor whose
+//!   hits the solver's chi-square test keeps excluding is left out (pure).
 //! - [`sim`]: the forward model: scenario files, vessel tracks, hit streams, truth.
 //! - [`records`]: the JSON records beamfix writes (fix, no-fix, truth): the only
 //!   place output serialisation lives.
@@ -31,16 +33,20 @@
 //! - [`app`]: binds, owns channels, runs the tasks, graceful shutdown.
 //! - [`feed`]: the simulator as a live sensor network (UDP/TCP sender).
 //! - [`loadtest`]: the loopback ingest, latency and memory benchmarks.
+//! - [`recording`]: every hit, fix and no-fix into SQLite off the engine threads
+//!   (bounded queue, batched commits, retention); `replay` and `export`.
+//! - [`soak`]: `beamfix bench soak`, the daemon as a process at a fixed rate for
+//!   a bounded time: loss, latency, memory per interval.
 //!
-//! Invariant: only `ingest`, `publish`, `app`, `feed`, `loadtest` and `cli` (to
-//! start a runtime) use tokio; `tracker`, `sensor_status`, `engine`,
+//! Invariant: only `ingest`, `publish`, `app`, `feed`, `loadtest`, `soak` and
+//! `cli` (to start a runtime) use tokio; `tracker`, `sensor_status`, `engine`,
 //! `ingest::frame`, `publish::outbox` and `publish::subscription` are pure and take
 //! time as an argument (a test in `engine` checks it).
 //!
 //! # Architecture invariants
 //!
 //! - The core (`model`, `config` once parsed, `wire`, `sweep`, `solver`,
-//!   `pipeline`, `sim`, `evaluate`) does no I/O, reads no clock and does not depend
+//!   `pipeline`, `integrity`, `sim`, `evaluate`) does no I/O, reads no clock and does not depend
 //!   on tokio: time is the hits' own, passed in.
 //! - Degenerate geometry is a value ([`solver::SolveError`]), never NaN, infinity or
 //!   a panic.
@@ -54,17 +60,18 @@ pub mod engine;
 pub mod evaluate;
 pub mod feed;
 pub mod geo;
-pub mod integrity;
 pub mod ingest;
+pub mod integrity;
 pub mod loadtest;
 pub mod metrics;
 pub mod model;
 pub mod pipeline;
 pub mod publish;
-pub mod records;
 pub mod recording;
+pub mod records;
 pub mod sensor_status;
 pub mod sim;
+pub mod soak;
 pub mod solver;
 pub mod sweep;
 pub mod tracker;

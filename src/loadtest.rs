@@ -229,7 +229,7 @@ pub fn rss_bytes() -> Option<u64> {
 }
 
 /// The machine, for the record.
-fn machine() -> String {
+pub(crate) fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|t| {
@@ -322,7 +322,7 @@ fn loopback(mut config: Config) -> Config {
     config
 }
 
-fn today() -> String {
+pub(crate) fn today() -> String {
     // Days since the epoch to a civil date (Howard Hinnant's algorithm).
     let days = wall_clock_ns().div_euclid(86_400_000_000_000);
     let z = days + 719_468;

@@ -32,6 +32,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Latency(a)) => beamfix::loadtest::latency(a),
         Command::Bench(BenchCommand::Memory(a)) => beamfix::loadtest::memory(a),
         Command::Bench(BenchCommand::MemoryChild(a)) => beamfix::loadtest::memory_child(a),
+        Command::Bench(BenchCommand::Soak(a)) => beamfix::soak::soak(a),
         Command::Serve(a) => cli::serve(a),
         Command::Demo(a) => cli::demo(a),
         Command::Replay(a) => beamfix::recording::command::replay(a),

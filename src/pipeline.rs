@@ -568,10 +568,10 @@ mod tests {
         assert!(rotations < 4.0, "{rotations}");
         // Once out it stays out: every later fix leaves it out.
         let later = &fixes[first..];
-        assert!(later
-            .iter()
-            .all(|f| !f.sensors.contains(&r3) && f.excluded_sensors.contains(&r3)
-                || !f.excluded.iter().any(|h| h.sensor == r3)));
+        assert!(later.iter().all(
+            |f| !f.sensors.contains(&r3) && f.excluded_sensors.contains(&r3)
+                || !f.excluded.iter().any(|h| h.sensor == r3)
+        ));
         // Accuracy from two rotations after the exclusion on, once the windows that
         // held R3 hits from before it have passed.
         let t0 = fixes[first].t_ns + 5_000_000_000;
@@ -605,14 +605,13 @@ mod tests {
 
     #[test]
     fn healthy_sensors_are_never_excluded() {
-        let (fixes, _) = run_filtered(
-            900.0,
-            |sc| sc.simulation.spurious_rate_hz = 0.05,
-            |_| true,
-        );
+        let (fixes, _) = run_filtered(900.0, |sc| sc.simulation.spurious_rate_hz = 0.05, |_| true);
         assert!(fixes.len() > 3000);
         if let Some(f) = fixes.iter().find(|f| !f.excluded_sensors.is_empty()) {
-            panic!("{:?} excluded at {} of {}", f.excluded_sensors, f.t_ns, f.emitter);
+            panic!(
+                "{:?} excluded at {} of {}",
+                f.excluded_sensors, f.t_ns, f.emitter
+            );
         }
     }
 

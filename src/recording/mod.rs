@@ -290,7 +290,15 @@ pub fn replay(path: &Path, output: &mut dyn Write) -> Result<ReplaySummary, Reco
         for shard in 0..run.engine_shards {
             let events = reader.events(run.run_id, shard, &config.network)?;
             let recorded = reader.outputs(run.run_id, shard)?;
-            replay_shard(&config, &events, &recorded, output, &mut summary, run.run_id, shard)?;
+            replay_shard(
+                &config,
+                &events,
+                &recorded,
+                output,
+                &mut summary,
+                run.run_id,
+                shard,
+            )?;
         }
     }
     output.flush()?;
@@ -328,7 +336,10 @@ fn replay_shard(
         next_seq = Some(seq + 1);
         // Recorded lines whose hit was not recorded (dropped) come first.
         while let Some(r) = expected.next_if(|r| r.seq < seq) {
-            mismatch(summary, format!("seq {}: recorded {} not replayed", r.seq, r.kind));
+            mismatch(
+                summary,
+                format!("seq {}: recorded {} not replayed", r.seq, r.kind),
+            );
         }
         let hit = match event {
             store::Event::Expiry { data_ns, .. } => {
@@ -343,7 +354,10 @@ fn replay_shard(
             Ok(PipelineOutput::NoFix(nofix)) => nofix_line(&nofix, net),
             Ok(PipelineOutput::Pending(_)) | Err(_) => {
                 if let Some(r) = expected.next_if(|r| r.seq == seq) {
-                    mismatch(summary, format!("seq {seq}: recorded {} not replayed", r.kind));
+                    mismatch(
+                        summary,
+                        format!("seq {seq}: recorded {} not replayed", r.kind),
+                    );
                 }
                 continue;
             }
@@ -357,11 +371,17 @@ fn replay_shard(
                 summary,
                 format!("seq {seq}: recorded {} replayed {}", r.line, line),
             ),
-            None => mismatch(summary, format!("seq {seq}: replayed {line}, none recorded")),
+            None => mismatch(
+                summary,
+                format!("seq {seq}: replayed {line}, none recorded"),
+            ),
         }
     }
     for r in expected {
-        mismatch(summary, format!("seq {}: recorded {} not replayed", r.seq, r.kind));
+        mismatch(
+            summary,
+            format!("seq {}: recorded {} not replayed", r.seq, r.kind),
+        );
     }
     Ok(())
 }
@@ -494,9 +514,12 @@ mod tests {
                 rejected: out.as_ref().err().map(|r| r.reason()),
             });
             let (kind, line, t_ns, emitter) = match out {
-                Ok(PipelineOutput::Fix(f)) => {
-                    (OutputKind::Fix, fix_line(&f, &config.network), f.t_ns, f.emitter)
-                }
+                Ok(PipelineOutput::Fix(f)) => (
+                    OutputKind::Fix,
+                    fix_line(&f, &config.network),
+                    f.t_ns,
+                    f.emitter,
+                ),
                 Ok(PipelineOutput::NoFix(n)) => (
                     OutputKind::NoFix,
                     nofix_line(&n, &config.network),
@@ -534,7 +557,10 @@ mod tests {
         let s = replay(&path, &mut out).expect("replay");
         assert_eq!(s.mismatches, 0, "{:?}", s.examples);
         assert_eq!(s.identical, lines.len() as u64);
-        assert_eq!(String::from_utf8(out).expect("utf8"), lines.join("\n") + "\n");
+        assert_eq!(
+            String::from_utf8(out).expect("utf8"),
+            lines.join("\n") + "\n"
+        );
     }
 
     #[test]
@@ -566,7 +592,10 @@ mod tests {
         let to = hits[2 * hits.len() / 3].t_ns;
         let mut out = Vec::new();
         let n = export(&path, ExportWhat::Hits, from, to, &mut out).expect("export");
-        let expected = hits.iter().filter(|h| h.t_ns >= from && h.t_ns < to).count();
+        let expected = hits
+            .iter()
+            .filter(|h| h.t_ns >= from && h.t_ns < to)
+            .count();
         assert_eq!(n as usize, expected);
         let text = String::from_utf8(out).expect("utf8");
         let mut decoder = crate::wire::Decoder::new();
@@ -624,7 +653,10 @@ mod tests {
             .collect();
         store.write(&entries, &config.network).expect("write");
         assert_eq!(store.prune(10_000, Some(5_500), None).expect("prune"), 5);
-        let left = Reader::open(&path).expect("read").hit_times().expect("hits");
+        let left = Reader::open(&path)
+            .expect("read")
+            .hit_times()
+            .expect("hits");
         assert_eq!(left.len(), 4 + 1);
     }
 
@@ -638,12 +670,18 @@ mod tests {
             .expect("update");
         drop(conn);
         let err = Reader::open(&path).expect_err("refused");
-        assert!(matches!(err, RecordingError::SchemaVersion { found: 99, .. }), "{err}");
+        assert!(
+            matches!(err, RecordingError::SchemaVersion { found: 99, .. }),
+            "{err}"
+        );
     }
 
     #[test]
     fn time_bounds_parse_as_nanoseconds_or_rfc3339() {
-        assert_eq!(parse_time_ns("1696328100000000000"), Ok(1_696_328_100_000_000_000));
+        assert_eq!(
+            parse_time_ns("1696328100000000000"),
+            Ok(1_696_328_100_000_000_000)
+        );
         assert_eq!(
             parse_time_ns("2023-10-03T10:15:00Z"),
             Ok(1_696_328_100_000_000_000)

@@ -83,7 +83,9 @@ pub struct Store {
 
 fn check_version(conn: &Connection) -> Result<(), RecordingError> {
     let found: Option<i64> = conn
-        .query_row("SELECT version FROM schema_version LIMIT 1", [], |r| r.get(0))
+        .query_row("SELECT version FROM schema_version LIMIT 1", [], |r| {
+            r.get(0)
+        })
         .optional()?;
     match found {
         Some(SCHEMA_VERSION) => Ok(()),
@@ -116,7 +118,8 @@ impl Store {
         // (only a power failure can cost the last ones).
         conn.execute_batch("PRAGMA synchronous = NORMAL;")?;
         conn.execute_batch(SCHEMA)?;
-        let versions: i64 = conn.query_row("SELECT count(*) FROM schema_version", [], |r| r.get(0))?;
+        let versions: i64 =
+            conn.query_row("SELECT count(*) FROM schema_version", [], |r| r.get(0))?;
         if versions == 0 {
             conn.execute(
                 "INSERT INTO schema_version (version) VALUES (?1)",
@@ -470,9 +473,9 @@ impl Reader {
         to_ns: i64,
         mut each: impl FnMut(&str) -> Result<(), RecordingError>,
     ) -> Result<u64, RecordingError> {
-        let mut st = self.conn.prepare(
-            "SELECT line FROM outputs WHERE t_ns >= ?1 AND t_ns < ?2 ORDER BY t_ns, id",
-        )?;
+        let mut st = self
+            .conn
+            .prepare("SELECT line FROM outputs WHERE t_ns >= ?1 AND t_ns < ?2 ORDER BY t_ns, id")?;
         let mut rows = st.query(params![from_ns, to_ns])?;
         let mut n = 0;
         while let Some(r) = rows.next()? {

@@ -194,8 +194,15 @@ fn a_kill_9_under_load_loses_at_most_the_last_second() {
         sent.len(),
         recorded.len()
     );
-    assert!(sent.len() as f64 > 0.8 * RATE_HZ * FEED_S, "{} sent", sent.len());
-    assert!(!recorded.is_empty(), "nothing was committed before the kill");
+    assert!(
+        sent.len() as f64 > 0.8 * RATE_HZ * FEED_S,
+        "{} sent",
+        sent.len()
+    );
+    assert!(
+        !recorded.is_empty(),
+        "nothing was committed before the kill"
+    );
     assert!(
         lost_span_ms <= 1_000,
         "a hit sent {lost_span_ms} ms before the kill was lost"

@@ -1,0 +1,445 @@
+//! `beamfix bench soak`: the daemon as its own process (`beamfix serve` on
+//! loopback) fed a live synthetic fleet over UDP at a fixed rate for a bounded
+//! duration, with loss, hit-to-WebSocket latency and the daemon's resident memory
+//! reported per interval (a markdown table, optionally CSV). It measures and
+//! prints; it asserts nothing (docs/soak.md).
+//!
+//! The traffic is real time: a fleet of `rate / 2.4` vessels (each beam passes six
+//! sensors in about 2.5 s) is simulated for `--cycle-s` seconds and replayed in a
+//! loop, each round shifted to follow the last, every hit stamped with the instant
+//! it is due and sent alone in a datagram, as a sensor reports it. A fix's latency
+//! is its arrival on the WebSocket minus the time stamp of the hit that completed
+//! its window (`last_hit_t_ns`), which is when that hit was due to be sent: so
+//! it includes any lateness of the sender.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+
+use crate::app::wall_clock_ns;
+use crate::config::Method;
+use crate::loadtest::{fleet, kernel_udp_drops, quantile};
+use crate::records::HitRecord;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct SoakArgs {
+    /// Hits per second offered over UDP (the fleet is sized for it).
+    #[arg(long, default_value_t = 20_000)]
+    pub rate: u64,
+    /// Seconds of sending.
+    #[arg(long, default_value_t = 600.0)]
+    pub duration_s: f64,
+    /// Seconds per reported interval.
+    #[arg(long, default_value_t = 30.0)]
+    pub interval_s: f64,
+    /// Seconds of simulated traffic, replayed in a loop.
+    #[arg(long, default_value_t = 60.0)]
+    pub cycle_s: f64,
+    /// Estimator of the daemon.
+    #[arg(long, default_value = "wls")]
+    pub method: Method,
+    /// Record to this SQLite file while soaking (`[recording]` on).
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    /// Also write the per-interval table as CSV here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// Beam hits per vessel per second of the synthetic fleet, about.
+const HITS_PER_VESSEL_S: f64 = 2.4;
+
+/// The daemon's addresses, from its `listening` log line.
+struct Daemon {
+    child: Child,
+    udp: SocketAddr,
+    http: SocketAddr,
+    metrics: SocketAddr,
+}
+
+fn spawn_daemon(args: &SoakArgs) -> Result<Daemon> {
+    let exe = std::env::current_exe().context("find the beamfix binary")?;
+    let mut cmd = Command::new(exe);
+    cmd.args(["--log-json", "serve"])
+        .args(["--udp", "127.0.0.1:0", "--tcp", "127.0.0.1:0"])
+        .args(["--http", "127.0.0.1:0", "--metrics", "127.0.0.1:0"])
+        .env(
+            "BEAMFIX_SOLVER__METHOD",
+            format!("\"{}\"", args.method.as_str()),
+        )
+        .env("BEAMFIX_LOG", "warn,beamfix::app=info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    if let Some(path) = &args.recording {
+        cmd.env("BEAMFIX_RECORDING__ENABLED", "true")
+            .env("BEAMFIX_RECORDING__PATH", path);
+    }
+    let mut child = cmd.spawn().context("spawn beamfix serve")?;
+    let stderr = child.stderr.take().context("daemon stderr")?;
+    let mut lines = BufReader::new(stderr).lines();
+    let addr = |v: &serde_json::Value, k: &str| -> Result<SocketAddr> {
+        v["fields"][k]
+            .as_str()
+            .context("address in the listening line")?
+            .parse()
+            .context("address")
+    };
+    let (udp, http, metrics) = loop {
+        let line = lines
+            .next()
+            .context("the daemon exited before listening")?
+            .context("read the daemon's log")?;
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) else {
+            continue;
+        };
+        if v["fields"]["message"] == "listening" {
+            break (addr(&v, "udp")?, addr(&v, "http")?, addr(&v, "metrics")?);
+        }
+    };
+    std::thread::spawn(move || {
+        for line in lines.map_while(std::result::Result::ok) {
+            if line.contains("\"WARN\"") || line.contains("\"ERROR\"") {
+                eprintln!("daemon: {line}");
+            }
+        }
+    });
+    Ok(Daemon {
+        child,
+        udp,
+        http,
+        metrics,
+    })
+}
+
+/// The daemon's metrics exposition (a plain HTTP/1.0 GET).
+fn scrape(addr: SocketAddr) -> Result<String> {
+    let mut s = std::net::TcpStream::connect(addr)?;
+    s.set_read_timeout(Some(Duration::from_secs(5)))?;
+    s.write_all(b"GET /metrics HTTP/1.0\r\nHost: localhost\r\n\r\n")?;
+    let mut text = String::new();
+    s.read_to_string(&mut text)?;
+    Ok(text
+        .split_once("\r\n\r\n")
+        .map_or(text.clone(), |(_, b)| b.to_owned()))
+}
+
+/// Sum of every series of `name` (whatever its labels) in an exposition.
+fn sum_of(text: &str, name: &str) -> f64 {
+    text.lines()
+        .filter(|l| {
+            l.strip_prefix(name)
+                .is_some_and(|r| r.starts_with(' ') || r.starts_with('{'))
+        })
+        .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
+        .sum()
+}
+
+/// Resident memory of a process, MiB.
+fn rss_mib(pid: u32) -> f64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|t| {
+            let l = t.lines().find(|l| l.starts_with("VmRSS:"))?;
+            l.split_whitespace().nth(1)?.parse::<f64>().ok()
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// One reported interval.
+#[derive(Debug, Clone)]
+struct Row {
+    t_s: f64,
+    offered: u64,
+    processed: u64,
+    rejected: u64,
+    kernel_drops: u64,
+    recording_dropped: u64,
+    fixes: usize,
+    p50_ms: f64,
+    p99_ms: f64,
+    max_ms: f64,
+    rss_mib: f64,
+}
+
+impl Row {
+    const HEADER: [&'static str; 11] = [
+        "t_s",
+        "offered",
+        "processed",
+        "rejected",
+        "kernel_drops",
+        "recording_dropped",
+        "fixes_on_ws",
+        "p50_ms",
+        "p99_ms",
+        "max_ms",
+        "rss_mib",
+    ];
+
+    fn cells(&self) -> Vec<String> {
+        vec![
+            format!("{:.0}", self.t_s),
+            self.offered.to_string(),
+            self.processed.to_string(),
+            self.rejected.to_string(),
+            self.kernel_drops.to_string(),
+            self.recording_dropped.to_string(),
+            self.fixes.to_string(),
+            format!("{:.2}", self.p50_ms),
+            format!("{:.2}", self.p99_ms),
+            format!("{:.1}", self.max_ms),
+            format!("{:.1}", self.rss_mib),
+        ]
+    }
+}
+
+/// `beamfix bench soak`.
+pub fn soak(args: &SoakArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.rate > 0 && args.duration_s > 0.0 && args.interval_s > 0.0 && args.cycle_s > 10.0,
+        "rate, duration and interval must be positive and the cycle over 10 s"
+    );
+    let vessels = (args.rate as f64 / HITS_PER_VESSEL_S).ceil() as usize;
+    eprintln!(
+        "simulating {vessels} vessels for {} s of traffic",
+        args.cycle_s
+    );
+    let scenario = fleet(vessels, args.cycle_s, args.seed)?;
+    let hits = scenario.run().hits;
+    let net = scenario.config.network.clone();
+    let (Some(first), Some(last)) = (hits.first(), hits.last()) else {
+        anyhow::bail!("the fleet made no hits");
+    };
+    // Each round follows the last by the data's span plus one mean gap.
+    let round_ns = last.t_ns - first.t_ns + (1e9 / args.rate as f64) as i64;
+    let first_ns = first.t_ns;
+    let offered_hz = hits.len() as f64 / args.cycle_s;
+    let daemon = spawn_daemon(args)?;
+    let pid = daemon.child.id();
+    let machine = crate::loadtest::machine();
+    let udp_port = daemon.udp.port();
+    let kernel_before = kernel_udp_drops(udp_port).unwrap_or(0);
+
+    let sent = Arc::new(AtomicU64::new(0));
+    let stop = Arc::new(AtomicBool::new(false));
+    let start_ns = wall_clock_ns() + 1_000_000_000;
+    let end_ns = start_ns + (args.duration_s * 1e9) as i64;
+    let sender = {
+        let (sent, stop, target) = (sent.clone(), stop.clone(), daemon.udp);
+        std::thread::spawn(move || -> Result<()> {
+            let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
+            let mut line = Vec::with_capacity(128);
+            let mut round = 0_i64;
+            'rounds: loop {
+                let shift = start_ns - first_ns + round * round_ns;
+                for h in &hits {
+                    let due = h.t_ns + shift;
+                    if due >= end_ns || stop.load(Ordering::Relaxed) {
+                        break 'rounds;
+                    }
+                    let now = wall_clock_ns();
+                    if due > now + 200_000 {
+                        std::thread::sleep(Duration::from_nanos((due - now) as u64));
+                    }
+                    let mut hit = h.clone();
+                    hit.t_ns = due;
+                    line.clear();
+                    serde_json::to_writer(&mut line, &HitRecord::new(&hit, &net))?;
+                    line.push(b'\n');
+                    socket.send_to(&line, target)?;
+                    sent.fetch_add(1, Ordering::Relaxed);
+                }
+                round += 1;
+            }
+            Ok(())
+        })
+    };
+
+    let rt = crate::cli::runtime()?;
+    let latencies: Arc<Mutex<Vec<f64>>> = Arc::default();
+    let client = {
+        let latencies = latencies.clone();
+        let url = format!("ws://{}/api/v1/stream", daemon.http);
+        rt.spawn(async move {
+            use futures_util::StreamExt;
+            let ws_config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
+                .read_buffer_size(16 * 1024);
+            let Ok((mut ws, _)) =
+                tokio_tungstenite::connect_async_with_config(url, Some(ws_config), true).await
+            else {
+                return 0_u64;
+            };
+            let mut missed = 0_u64;
+            #[derive(serde::Deserialize)]
+            struct Probe<'a> {
+                #[serde(rename = "type")]
+                kind: &'a str,
+                last_hit_t_ns: Option<i64>,
+                count: Option<u64>,
+            }
+            while let Some(Ok(msg)) = ws.next().await {
+                let tokio_tungstenite::tungstenite::Message::Text(text) = msg else {
+                    continue;
+                };
+                let at = wall_clock_ns();
+                let Ok(p) = serde_json::from_str::<Probe<'_>>(text.as_str()) else {
+                    continue;
+                };
+                match (p.kind, p.last_hit_t_ns) {
+                    ("fix", Some(t)) => {
+                        let ms = (at - t) as f64 / 1e6;
+                        if let Ok(mut l) = latencies.lock() {
+                            l.push(ms);
+                        }
+                    }
+                    ("missed", _) => missed += p.count.unwrap_or(0),
+                    _ => {}
+                }
+            }
+            missed
+        })
+    };
+
+    println!(
+        "beamfix bench soak — {} — {machine}",
+        crate::loadtest::today()
+    );
+    println!(
+        "{vessels} vessels ({offered_hz:.0} hits/s offered, one hit per UDP datagram) for {} s, \
+         method {}, recording {}; daemon pid {pid}",
+        args.duration_s,
+        args.method.as_str(),
+        args.recording
+            .as_ref()
+            .map_or_else(|| "off".to_owned(), |p| p.display().to_string())
+    );
+    println!();
+    println!("| {} |", Row::HEADER.join(" | "));
+    println!("|{}", "---|".repeat(Row::HEADER.len()));
+    let mut csv = match &args.csv {
+        Some(p) => {
+            let mut f =
+                std::fs::File::create(p).with_context(|| format!("create {}", p.display()))?;
+            writeln!(f, "{}", Row::HEADER.join(","))?;
+            Some(f)
+        }
+        None => None,
+    };
+    let mut rows: Vec<Row> = Vec::new();
+    let mut all_latencies: Vec<f64> = Vec::new();
+    let started = Instant::now();
+    let interval = Duration::from_secs_f64(args.interval_s);
+    let mut next = started + interval;
+    let mut finished_at = None;
+    loop {
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        }
+        next += interval;
+        let sending = !sender.is_finished();
+        if !sending && finished_at.is_none() {
+            finished_at = Some(Instant::now());
+        }
+        let text = scrape(daemon.metrics).unwrap_or_default();
+        let mut lat = std::mem::take(&mut *latencies.lock().map_err(|_| anyhow::anyhow!("lock"))?);
+        lat.sort_by(f64::total_cmp);
+        let row = Row {
+            t_s: started.elapsed().as_secs_f64(),
+            offered: sent.load(Ordering::Relaxed),
+            processed: sum_of(&text, "beamfix_hits_processed_total") as u64,
+            rejected: sum_of(&text, "beamfix_hits_rejected_total") as u64,
+            kernel_drops: kernel_udp_drops(udp_port)
+                .unwrap_or(0)
+                .saturating_sub(kernel_before),
+            recording_dropped: sum_of(&text, "beamfix_recording_dropped_total") as u64,
+            fixes: lat.len(),
+            p50_ms: quantile(&lat, 0.5),
+            p99_ms: quantile(&lat, 0.99),
+            max_ms: lat.last().copied().unwrap_or(f64::NAN),
+            rss_mib: rss_mib(pid),
+        };
+        println!("| {} |", row.cells().join(" | "));
+        if let Some(f) = csv.as_mut() {
+            writeln!(f, "{}", row.cells().join(","))?;
+        }
+        all_latencies.extend(lat);
+        rows.push(row);
+        // One more interval after the sender stops, for the queues to drain.
+        if finished_at.is_some_and(|t| t.elapsed() >= interval.min(Duration::from_secs(5))) {
+            break;
+        }
+    }
+    stop.store(true, Ordering::Relaxed);
+    sender
+        .join()
+        .map_err(|_| anyhow::anyhow!("sender thread panicked"))??;
+    // A graceful stop (SIGTERM), as an operator would.
+    let _ = Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status();
+    let mut child = daemon.child;
+    let status = child.wait().context("wait for the daemon")?;
+    let missed = rt.block_on(client).unwrap_or(0);
+    rt.shutdown_timeout(Duration::from_secs(1));
+
+    let last = rows.last().context("no interval")?;
+    all_latencies.sort_by(f64::total_cmp);
+    let rss: Vec<f64> = rows.iter().map(|r| r.rss_mib).collect();
+    let warm = rows.get(1).map_or(f64::NAN, |r| r.rss_mib);
+    println!();
+    println!(
+        "offered {} hits, processed {}, rejected {}, lost {} ({:.4} %: {} in the kernel's UDP buffer, \
+         {} inside the daemon); recording dropped {}",
+        last.offered,
+        last.processed,
+        last.rejected,
+        last.offered.saturating_sub(last.processed),
+        100.0 * last.offered.saturating_sub(last.processed) as f64 / last.offered.max(1) as f64,
+        last.kernel_drops,
+        last.offered
+            .saturating_sub(last.processed)
+            .saturating_sub(last.kernel_drops),
+        last.recording_dropped
+    );
+    println!(
+        "hit-to-WebSocket latency over {} fixes (ms): p50 {:.3}  p99 {:.3}  p99.9 {:.3}  max {:.1}; \
+         the client missed {missed} messages",
+        all_latencies.len(),
+        quantile(&all_latencies, 0.5),
+        quantile(&all_latencies, 0.99),
+        quantile(&all_latencies, 0.999),
+        all_latencies.last().copied().unwrap_or(f64::NAN)
+    );
+    println!(
+        "daemon RSS: {:.1} MiB after the first interval, {:.1} MiB at the second, {:.1} MiB at the end, \
+         max {:.1} MiB; daemon exit {status}",
+        rss.first().copied().unwrap_or(f64::NAN),
+        warm,
+        last.rss_mib,
+        rss.iter().copied().fold(f64::NAN, f64::max)
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn series_are_summed_across_labels_but_not_across_names() {
+        let text = "# HELP x\nbeamfix_hits_processed_total{transport=\"udp\"} 5\n\
+                    beamfix_hits_processed_total{transport=\"tcp\"} 7\n\
+                    beamfix_hits_processed_total_other 100\nbeamfix_fixes_total 3\n";
+        assert_eq!(sum_of(text, "beamfix_hits_processed_total"), 12.0);
+        assert_eq!(sum_of(text, "beamfix_fixes_total"), 3.0);
+    }
+}
