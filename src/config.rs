@@ -1003,7 +1003,7 @@ impl RecordingConfig {
             enabled: raw.enabled,
             path: raw.path.clone().into(),
             max_age: (max_age_s > 0.0).then(|| std::time::Duration::from_secs_f64(max_age_s)),
-            max_size_bytes: (max_size_mb > 0.0).then(|| (max_size_mb * 1_048_576.0) as u64),
+            max_size_bytes: (max_size_mb > 0.0).then_some((max_size_mb * 1_048_576.0) as u64),
             commit_interval: std::time::Duration::from_millis(raw.commit_interval_ms),
             queue_capacity: raw.queue_capacity,
             prune_interval: std::time::Duration::from_secs_f64(raw.prune_interval_s),

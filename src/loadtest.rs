@@ -89,7 +89,7 @@ pub struct MemoryArgs {
 
 /// Beam hits per vessel per second of the synthetic fleet, about: six sensors,
 /// rotation periods around 2.5 s.
-const HITS_PER_VESSEL_S: f64 = 2.4;
+pub(crate) const HITS_PER_VESSEL_S: f64 = 2.4;
 
 /// A synthetic fleet on the Rhine network: under way on rectangular loops in the
 /// reach, or (one in five) at anchor, periods 2 to 3 s.

@@ -6,8 +6,12 @@
 //!
 //! The traffic is real time: a fleet of `rate / 2.4` vessels (each beam passes six
 //! sensors in about 2.5 s) is simulated for `--cycle-s` seconds and replayed in a
-//! loop, each round shifted to follow the last, every hit stamped with the instant
-//! it is due and sent alone in a datagram, as a sensor reports it. A fix's latency
+//! loop, each round shifted to follow the last and under emitter ids of its own
+//! (`E-B000001-r2`: a vessel replayed under its old id would jump back to where
+//! it started, which the integrity monitor rightly takes for bad data), every hit
+//! stamped with the instant it is due and sent alone in a datagram, as a sensor
+//! reports it. Each round's vessels expire after `tracking.expire_after_s`, so
+//! memory settles once that many seconds of rounds overlap. A fix's latency
 //! is its arrival on the WebSocket minus the time stamp of the hit that completed
 //! its window (`last_hit_t_ns`), which is when that hit was due to be sent: so
 //! it includes any lateness of the sender.
@@ -24,7 +28,7 @@ use anyhow::{Context, Result};
 
 use crate::app::wall_clock_ns;
 use crate::config::Method;
-use crate::loadtest::{fleet, kernel_udp_drops, quantile};
+use crate::loadtest::{fleet, kernel_udp_drops, quantile, HITS_PER_VESSEL_S};
 use crate::records::HitRecord;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -53,9 +57,6 @@ pub struct SoakArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
 }
-
-/// Beam hits per vessel per second of the synthetic fleet, about.
-const HITS_PER_VESSEL_S: f64 = 2.4;
 
 /// The daemon's addresses, from its `listening` log line.
 struct Daemon {
@@ -251,6 +252,12 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                     }
                     let mut hit = h.clone();
                     hit.t_ns = due;
+                    if round > 0 {
+                        hit.emitter = crate::model::EmitterId::new(&format!(
+                            "{}-r{round}",
+                            h.emitter.as_str()
+                        ));
+                    }
                     line.clear();
                     serde_json::to_writer(&mut line, &HitRecord::new(&hit, &net))?;
                     line.push(b'\n');

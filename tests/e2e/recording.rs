@@ -59,9 +59,20 @@ async fn a_recorded_daemon_run_replays_to_byte_identical_fixes() {
     assert_eq!(s.identical, s.outputs);
 }
 
+/// A child process killed (SIGKILL) when dropped, so a failing test leaves none
+/// behind.
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// The daemon binary on loopback with recording on; returns it and its TCP
 /// ingest address (read from its JSON log).
-fn spawn_binary(db: &std::path::Path) -> (std::process::Child, std::net::SocketAddr) {
+fn spawn_binary(db: &std::path::Path) -> (KillOnDrop, std::net::SocketAddr) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_beamfix"))
         .args(["--log-json", "serve"])
         .args(["--udp", "127.0.0.1:0", "--tcp", "127.0.0.1:0"])
@@ -75,6 +86,7 @@ fn spawn_binary(db: &std::path::Path) -> (std::process::Child, std::net::SocketA
         .spawn()
         .expect("spawn beamfix");
     let stderr = child.stderr.take().expect("stderr");
+    let child = KillOnDrop(child);
     let mut lines = BufReader::new(stderr).lines();
     let deadline = Instant::now() + DEADLINE;
     let tcp = loop {
@@ -171,8 +183,8 @@ fn a_kill_9_under_load_loses_at_most_the_last_second() {
         std::thread::sleep(Duration::from_millis(2));
     }
     let last_write_ns = sent.last().map(|s| s.1).expect("hits sent");
-    child.kill().expect("SIGKILL");
-    child.wait().expect("reaped");
+    child.0.kill().expect("SIGKILL");
+    child.0.wait().expect("reaped");
     let killed_after_ms = (wall_clock_ns() - last_write_ns) / 1_000_000;
 
     let conn = rusqlite::Connection::open(&db).expect("open the killed daemon's recording");
