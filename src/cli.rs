@@ -45,6 +45,11 @@ pub enum Command {
     /// optimisation.
     #[command(subcommand)]
     Plan(crate::plan::cli::PlanCommand),
+    /// Re-run a recording's hits through the pipeline and check that every
+    /// recorded fix and no-fix comes out byte for byte.
+    Replay(crate::recording::command::ReplayArgs),
+    /// Write a time range of a recording (hits, or fixes and no-fixes) as NDJSON.
+    Export(crate::recording::command::ExportArgs),
 }
 
 /// Listen addresses that override `[server]` (port 0 picks a free port).
@@ -162,6 +167,9 @@ pub enum BenchCommand {
     /// (internal) One measurement of `bench memory`, in a fresh process.
     #[command(hide = true)]
     MemoryChild(crate::loadtest::MemoryChildArgs),
+    /// The daemon as its own process on loopback for a bounded duration at a fixed
+    /// rate: loss, latency and memory per interval (docs/soak.md).
+    Soak(crate::soak::SoakArgs),
 }
 
 #[derive(Debug, Args)]

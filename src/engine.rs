@@ -125,6 +125,7 @@ pub fn merge(parts: &[Arc<Snapshot>]) -> Arc<Snapshot> {
                         (a, b) => a.or(b),
                     };
                     s.last_hit_t_ns = s.last_hit_t_ns.max(p.last_hit_t_ns);
+                    s.health = s.health.worse(p.health);
                 }
             }
             Arc::new(Snapshot {
@@ -152,6 +153,9 @@ pub struct Engine {
     round_open: bool,
     published: Arc<BTreeMap<EmitterId, Arc<VesselSnapshot>>>,
     newest_hit_ns: Option<i64>,
+    /// Data time of the last expiry that made the pipeline forget emitters, until
+    /// taken (the recording keeps it, for replay).
+    core_expired_at_ns: Option<i64>,
 }
 
 impl Engine {
@@ -170,6 +174,7 @@ impl Engine {
             round_open: false,
             published: Arc::default(),
             newest_hit_ns: None,
+            core_expired_at_ns: None,
             config,
         }
     }
@@ -266,7 +271,9 @@ impl Engine {
     pub fn expire(&mut self, now_ns: i64, wall_ns: i64) -> Vec<EmitterId> {
         if let Some(newest) = self.newest_hit_ns {
             let cap = wall_ns.saturating_add(self.config.server.max_clock_ahead_ns);
-            self.pipeline.expire(newest.min(cap));
+            if self.pipeline.expire(newest.min(cap)) > 0 {
+                self.core_expired_at_ns = Some(newest.min(cap));
+            }
         }
         let mut gone = self.tracker.expire(now_ns);
         let limit = self.config.tracking.expire_after_ns;
@@ -290,6 +297,13 @@ impl Engine {
         // A removed vessel still listed as dirty is skipped by the snapshot.
         self.removed.extend(gone.iter().cloned());
         gone
+    }
+
+    /// The data time at which the last [`Engine::expire`] made the pipeline forget
+    /// emitters, once: replaying the same expiry between the same hits gives the
+    /// same fixes.
+    pub fn take_core_expiry(&mut self) -> Option<i64> {
+        self.core_expired_at_ns.take()
     }
 
     /// A snapshot at process time `now_ns`, rebuilding only vessels that changed.
@@ -346,8 +360,20 @@ impl Engine {
         Some(Snapshot {
             taken_at_ns: now_ns,
             vessels: self.published.clone(),
-            sensors: self.sensors.views(now_ns).collect(),
+            sensors: self
+                .sensors
+                .views(now_ns)
+                .map(|mut v| {
+                    v.health = self.pipeline.integrity().health(v.sensor);
+                    v
+                })
+                .collect(),
         })
+    }
+
+    /// The integrity monitor's view of every sensor, in network order.
+    pub fn sensor_health(&self) -> impl Iterator<Item = crate::integrity::SensorHealth> + '_ {
+        self.pipeline.integrity().healths()
     }
 }
 
@@ -476,6 +502,7 @@ mod tests {
             ("engine.rs", include_str!("engine.rs")),
             ("tracker.rs", include_str!("tracker.rs")),
             ("sensor_status.rs", include_str!("sensor_status.rs")),
+            ("integrity.rs", include_str!("integrity.rs")),
             ("ingest/frame.rs", include_str!("ingest/frame.rs")),
             ("publish/outbox.rs", include_str!("publish/outbox.rs")),
             (

@@ -89,7 +89,7 @@ pub struct MemoryArgs {
 
 /// Beam hits per vessel per second of the synthetic fleet, about: six sensors,
 /// rotation periods around 2.5 s.
-const HITS_PER_VESSEL_S: f64 = 2.4;
+pub(crate) const HITS_PER_VESSEL_S: f64 = 2.4;
 
 /// A synthetic fleet on the Rhine network: under way on rectangular loops in the
 /// reach, or (one in five) at anchor, periods 2 to 3 s.
@@ -229,7 +229,7 @@ pub fn rss_bytes() -> Option<u64> {
 }
 
 /// The machine, for the record.
-fn machine() -> String {
+pub(crate) fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|t| {
@@ -322,7 +322,7 @@ fn loopback(mut config: Config) -> Config {
     config
 }
 
-fn today() -> String {
+pub(crate) fn today() -> String {
     // Days since the epoch to a civil date (Howard Hinnant's algorithm).
     let days = wall_clock_ns().div_euclid(86_400_000_000_000);
     let z = days + 719_468;

@@ -92,6 +92,15 @@ pub struct SensorRecord<'a> {
     pub utm_zone: &'a str,
     pub easting_m: f64,
     pub northing_m: f64,
+    /// `healthy`, or `excluded` when the integrity monitor leaves its hits out.
+    pub health: &'static str,
+    /// Why it is excluded (a fixed label), when it is.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub health_reason: Option<&'static str>,
+    /// Weighted share of its recent hits the solver's integrity test excluded, 0..1.
+    pub health_score: f64,
+    /// Times the monitor has excluded it.
+    pub exclusions: u64,
 }
 
 /// One point of a vessel's recent track.
@@ -312,6 +321,10 @@ impl Views {
                     utm_zone: &self.utm_zone,
                     easting_m: utm.x,
                     northing_m: utm.y,
+                    health: s.health.state.as_str(),
+                    health_reason: s.health.reason(),
+                    health_score: s.health.score,
+                    exclusions: s.health.exclusions,
                 }
             })
             .collect()

@@ -5,6 +5,7 @@ mod helpers;
 
 mod bad_input;
 mod dashboard;
+mod recording;
 mod rest;
 mod shutdown;
 mod traffic;
