@@ -128,14 +128,21 @@ impl AntennaRate {
     }
 }
 
+/// What the pipeline remembers of an emitter between its windows (one map, so
+/// one hash of the id per window).
+#[derive(Debug, Clone, Copy, Default)]
+struct EmitterMemory {
+    last_fix: Option<LastFix>,
+    antenna: AntennaRate,
+}
+
 /// Grouping plus solving, per emitter.
 #[derive(Debug)]
 pub struct Pipeline {
     config: Config,
     method: Method,
     grouper: Grouper,
-    last_fix: HashMap<EmitterId, LastFix>,
-    antenna: HashMap<EmitterId, AntennaRate>,
+    memory: HashMap<EmitterId, EmitterMemory>,
     utm_zone: Arc<str>,
     obs: Vec<Observation>,
     scratch: Vec<Observation>,
@@ -154,8 +161,7 @@ impl Pipeline {
             grouper: Grouper::new(config.grouping.clone(), config.radar.clone()),
             method,
             config,
-            last_fix: HashMap::new(),
-            antenna: HashMap::new(),
+            memory: HashMap::new(),
             utm_zone,
             obs: Vec::new(),
             scratch: Vec::new(),
@@ -185,10 +191,19 @@ impl Pipeline {
         let n = self.grouper.expire(now_ns);
         if n > 0 {
             let timeout = self.config.grouping.emitter_timeout_ns;
-            self.last_fix
-                .retain(|_, f| now_ns.saturating_sub(f.t_ns) <= 2 * timeout);
-            self.antenna
-                .retain(|_, a| now_ns.saturating_sub(a.t_ns) <= 2 * timeout);
+            self.memory.retain(|_, m| {
+                let fix_live = m
+                    .last_fix
+                    .is_some_and(|f| now_ns.saturating_sub(f.t_ns) <= 2 * timeout);
+                let antenna_live = now_ns.saturating_sub(m.antenna.t_ns) <= 2 * timeout;
+                if !fix_live {
+                    m.last_fix = None;
+                }
+                if !antenna_live {
+                    m.antenna = AntennaRate::default();
+                }
+                fix_live || antenna_live
+            });
         }
         n
     }
@@ -213,7 +228,8 @@ impl Pipeline {
             t_s: (h.t_ns - t_ref_ns) as f64 / NS_PER_S,
             sigma_s: net.timing_sigma_s[h.sensor.get()],
         }));
-        let hint = self.last_fix.get(&view.emitter).and_then(|f| {
+        let memory = self.memory.entry(view.emitter.clone()).or_default();
+        let hint = memory.last_fix.and_then(|f| {
             let dt_s = (t_ref_ns - f.t_ns) as f64 / NS_PER_S;
             (dt_s.abs() < 3.0 * view.period_s).then(|| Hint {
                 position_m: f.position_m + f.velocity_mps * dt_s,
@@ -221,7 +237,7 @@ impl Pipeline {
                 turn_rate_rad_s: f.turn_rate_rad_s,
             })
         });
-        let antenna = self.antenna.entry(view.emitter.clone()).or_default();
+        let antenna = &mut memory.antenna;
         let mut antenna_rate = antenna.prior();
         if let Some(p) = self.config.radar.known_period_s {
             // A configured period is the antenna's; only a turn changes the beam's.
@@ -281,19 +297,14 @@ impl Pipeline {
                 }
                 let utm = net.to_utm(solution.position_m);
                 if let Some((rate, var)) = solution.antenna_rate_sample {
-                    if let Some(a) = self.antenna.get_mut(&emitter) {
-                        a.add(t_ref_ns, rate, var);
-                    }
+                    memory.antenna.add(t_ref_ns, rate, var);
                 }
-                self.last_fix.insert(
-                    emitter.clone(),
-                    LastFix {
-                        t_ns: t_ref_ns,
-                        position_m: solution.position_m,
-                        velocity_mps: solution.velocity.map_or(Vector2::zeros(), |(v, _)| v),
-                        turn_rate_rad_s: solution.turn_rate_rad_s.unwrap_or(0.0),
-                    },
-                );
+                memory.last_fix = Some(LastFix {
+                    t_ns: t_ref_ns,
+                    position_m: solution.position_m,
+                    velocity_mps: solution.velocity.map_or(Vector2::zeros(), |(v, _)| v),
+                    turn_rate_rad_s: solution.turn_rate_rad_s.unwrap_or(0.0),
+                });
                 let sensors = sensors_of(&|i| solution.uses(i));
                 let excluded = solution.excluded.iter().map(|&i| hits[i]).collect();
                 let hits_used = (0..hits.len()).filter(|&i| solution.uses(i)).count();

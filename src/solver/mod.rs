@@ -7,6 +7,8 @@
 //! seconds relative to the window's reference instant, so `t_s = 0` is the instant
 //! a fix refers to.
 
+pub mod atan;
+mod cholesky;
 pub mod geometry;
 pub mod paper;
 pub mod wls;
@@ -286,14 +288,24 @@ pub fn period_from_window(obs: &[Observation], hint_s: f64) -> f64 {
 /// the denominator of [`Solution::hdop`].
 #[must_use]
 pub fn bearing_error_scale_m(obs: &[Observation], v: Vector2<f64>, period_s: f64) -> f64 {
-    if obs.is_empty() {
+    bearing_error_scale_m_of(obs.iter(), v, period_s)
+}
+
+/// [`bearing_error_scale_m`] over any selection of observations (no copy).
+pub(crate) fn bearing_error_scale_m_of<'a>(
+    obs: impl Iterator<Item = &'a Observation>,
+    v: Vector2<f64>,
+    period_s: f64,
+) -> f64 {
+    let (mut sum, mut n) = (0.0, 0_usize);
+    for o in obs {
+        sum += (o.pos_m - v).norm() * TAU * o.sigma_s / period_s;
+        n += 1;
+    }
+    if n == 0 {
         return f64::NAN;
     }
-    let sum: f64 = obs
-        .iter()
-        .map(|o| (o.pos_m - v).norm() * TAU * o.sigma_s / period_s)
-        .sum();
-    sum / obs.len() as f64
+    sum / n as f64
 }
 
 /// Applies the configured limits to a finished estimate: a non-finite or

@@ -16,9 +16,10 @@
 
 use std::f64::consts::TAU;
 
-use nalgebra::{Cholesky, Matrix2, SMatrix, SVector, Vector2};
+use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
-use super::geometry::{bearing, wrap_centered};
+use super::cholesky::Factor;
+use super::geometry::bearing;
 use super::{
     bearing_error_scale_m, check_limits, distinct_sensors, drms, paper, period_from_window,
     FitMotion, Hint, Observation, RatePrior, Solution, SolveError, Window,
@@ -46,10 +47,12 @@ const MAX_RESTARTS: usize = 3;
 /// A step shorter than this (metres) ends the iteration.
 const POSITION_TOLERANCE_M: f64 = 1e-8;
 /// A proposed step that would lower the cost (a chi-square) by less than this is
-/// taken without another pass and ends the iteration: it moves the estimate by a
-/// hundredth of its standard deviation, and what remains after it is of the
-/// order of its square.
-const COST_TOLERANCE: f64 = 1e-4;
+/// taken without another pass and ends the iteration: it moves the estimate by
+/// at most three hundredths of its standard deviation (the decrease is the
+/// step's squared length in standard deviations), and what remains after it is
+/// of the order of its square. (At 1e-4, half the fits paid a pass for a step of
+/// a hundredth of a sigma.)
+const COST_TOLERANCE: f64 = 1e-3;
 /// A previous fix moving faster than this (m/s) starts the next window's fit with
 /// a velocity.
 const HINT_MOVING_MPS: f64 = 0.2;
@@ -143,9 +146,9 @@ fn residual_and_gradient(o: &Observation, theta: &Vec6) -> (f64, [f64; NP]) {
     let dy = o.pos_m.y - qy;
     // A vessel on top of a sensor sees no bearing; keep the gradient finite.
     let rho2 = (dx * dx + dy * dy).max(1e-6);
-    // libm's atan2 (correctly rounded to within an ulp, like the system one)
-    // skips the system library's errno wrapper, a quarter of the solver's time.
-    let u = libm::atan2(dx, dy) / TAU;
+    // A quarter of the solver's time went to libm's atan2; this one is as
+    // accurate to 1e-15 rad at less than half the cost.
+    let u = super::atan::atan2(dx, dy) / TAU;
     let delay = rho2.sqrt() / SPEED_OF_LIGHT_MPS;
     let pred0 = tn + p * u + delay;
     let k = round_fast((t - pred0) / p);
@@ -177,6 +180,13 @@ fn round_fast(x: f64) -> f64 {
     } else {
         x.round()
     }
+}
+
+/// `x` less the whole number of periods nearest it: in [-period/2, period/2]
+/// (`geometry::wrap_centered` without the library call of its `rem_euclid`).
+#[inline]
+fn wrap_near_zero(x: f64, period: f64) -> f64 {
+    x - period * round_fast(x / period)
 }
 
 /// Cost, normal matrix and right-hand side at `theta`, over the non-excluded hits.
@@ -285,50 +295,50 @@ impl Accumulator {
     }
 }
 
-/// Hits a [`PhasedPass`] holds; windows are far smaller.
-const PHASED_MAX_HITS: usize = 32;
+/// One hit of a [`PhasedPass`].
+#[derive(Debug, Clone, Copy)]
+struct PassHit {
+    /// Residual at `t_N = 0`.
+    r0: f64,
+    /// Weight, 1/s^2.
+    w: f64,
+    g: [f64; NP],
+}
 
 /// One pass over the hits at a candidate start with the beam phase left free:
 /// per hit the residual at `t_N = 0`, the gradient and the weight. From it come
 /// the best phase, the start's cost and the first normal equations of the fit,
 /// which would otherwise each cost a pass.
 struct PhasedPass {
-    len: usize,
-    r0: [f64; PHASED_MAX_HITS],
-    g: [[f64; NP]; PHASED_MAX_HITS],
-    w: [f64; PHASED_MAX_HITS],
+    hits: Vec<PassHit>,
     /// The start with its best `t_N`.
     theta: Vec6,
     cost: f64,
 }
 
 impl PhasedPass {
-    /// `None` for windows longer than `PHASED_MAX_HITS`.
-    fn new(obs: &[Observation], theta: &Vec6) -> Option<Self> {
-        if obs.is_empty() || obs.len() > PHASED_MAX_HITS {
-            return None;
-        }
+    /// The pass at `theta`, in `buffer`'s storage when given one.
+    fn new(obs: &[Observation], theta: &Vec6, buffer: Option<Self>) -> Self {
+        let mut hits = buffer.map_or_else(|| Vec::with_capacity(obs.len()), |b| b.hits);
+        hits.clear();
         let mut th = *theta;
         th[ITN] = 0.0;
         let p = th[IP];
-        let mut pass = Self {
-            len: obs.len(),
-            r0: [0.0; PHASED_MAX_HITS],
-            g: [[0.0; NP]; PHASED_MAX_HITS],
-            w: [0.0; PHASED_MAX_HITS],
+        hits.extend(obs.iter().map(|o| {
+            let (r0, g) = residual_and_gradient(o, &th);
+            PassHit {
+                r0,
+                w: 1.0 / (o.sigma_s * o.sigma_s),
+                g,
+            }
+        }));
+        let (tn, cost) = best_phase(hits.iter().map(|h| (h.r0, h.w)), p);
+        th[ITN] = tn;
+        Self {
+            hits,
             theta: th,
-            cost: 0.0,
-        };
-        for (i, o) in obs.iter().enumerate() {
-            let (r, g) = residual_and_gradient(o, &th);
-            pass.r0[i] = r;
-            pass.g[i] = g;
-            pass.w[i] = 1.0 / (o.sigma_s * o.sigma_s);
+            cost,
         }
-        let (tn, cost) = best_phase(&pass.r0[..pass.len], &pass.w[..pass.len], p);
-        pass.theta[ITN] = tn;
-        pass.cost = cost;
-        Some(pass)
     }
 
     /// The normal equations at `self.theta` for `model`, accumulated for
@@ -337,12 +347,12 @@ impl PhasedPass {
     fn normal(&self, model: Model, active: [bool; NP]) -> (f64, Mat6, Vec6) {
         let (tn, p) = (self.theta[ITN], self.theta[IP]);
         let mut acc = Accumulator::new(active);
-        for i in 0..self.len {
-            let e = self.r0[i] - tn;
+        for h in &self.hits {
+            let e = h.r0 - tn;
             let dk = round_fast(e / p);
-            let mut g = self.g[i];
+            let mut g = h.g;
             g[IP] += dk;
-            acc.add(e - dk * p, &g, self.w[i]);
+            acc.add(e - dk * p, &g, h.w);
         }
         acc.finish(&self.theta, model)
     }
@@ -354,32 +364,34 @@ impl PhasedPass {
 fn phase_and_cost(obs: &[Observation], theta: &Vec6) -> (f64, f64) {
     let mut th = *theta;
     th[ITN] = 0.0;
-    let r0: Vec<f64> = obs
+    let hits: Vec<(f64, f64)> = obs
         .iter()
-        .map(|o| residual_and_gradient(o, &th).0)
+        .map(|o| {
+            (
+                residual_and_gradient(o, &th).0,
+                1.0 / (o.sigma_s * o.sigma_s),
+            )
+        })
         .collect();
-    let w: Vec<f64> = obs.iter().map(|o| 1.0 / (o.sigma_s * o.sigma_s)).collect();
-    best_phase(&r0, &w, th[IP])
+    best_phase(hits.iter().copied(), th[IP])
 }
 
 /// The beam-north instant (centred on zero) that best fits residuals taken at
-/// `t_N = 0`, and the weighted cost there. Residuals wrap at the period, so their
-/// mean is taken as offsets from the first one.
-fn best_phase(r0: &[f64], w: &[f64], p: f64) -> (f64, f64) {
-    let Some(&reference) = r0.first() else {
+/// `t_N = 0`, given with their weights, and the weighted cost there. Residuals
+/// wrap at the period, so their mean is taken as offsets from the first one.
+fn best_phase(hits: impl Iterator<Item = (f64, f64)> + Clone, p: f64) -> (f64, f64) {
+    let Some((reference, _)) = hits.clone().next() else {
         return (0.0, 0.0);
     };
-    let mean_offset = r0
-        .iter()
-        .map(|r| wrap_centered(r - reference, p))
-        .sum::<f64>()
-        / r0.len() as f64;
-    let tn = wrap_centered(reference + mean_offset, p);
-    let cost = r0
-        .iter()
-        .zip(w)
+    let (mut sum, mut n) = (0.0, 0_usize);
+    for (r, _) in hits.clone() {
+        sum += wrap_near_zero(r - reference, p);
+        n += 1;
+    }
+    let tn = wrap_near_zero(reference + sum / n as f64, p);
+    let cost = hits
         .map(|(r, w)| {
-            let e = wrap_centered(r - tn, p);
+            let e = wrap_near_zero(r - tn, p);
             w * e * e
         })
         .sum();
@@ -441,7 +453,7 @@ fn fit(
                 }
             }
         }
-        let Some(chol) = Cholesky::new(a) else {
+        let Some(chol) = Factor::new(&a, &active) else {
             if lambda == 0.0 {
                 lambda = 1e-9;
                 continue;
@@ -450,7 +462,7 @@ fn fit(
         };
         let delta = chol.solve(&rhs);
         let mut candidate = theta + delta;
-        candidate[ITN] = wrap_centered(candidate[ITN], candidate[IP]);
+        candidate[ITN] = wrap_near_zero(candidate[ITN], candidate[IP]);
         let step_m = delta[IX].hypot(delta[IY]);
         // Gauss–Newton's predicted decrease of the cost (chi-square units).
         let predicted_decrease = delta.dot(&rhs);
@@ -489,25 +501,15 @@ fn fit(
     if !converged {
         return Err(SolveError::NoConvergence { iterations });
     }
-    let mut cov = Cholesky::new(normal)
+    // Inactive parameters come out with zero variance.
+    let cov = Factor::new(&normal, &active)
         .map(|c| c.inverse())
         .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
-    for (i, on) in active.iter().enumerate() {
-        if !on {
-            cov[(i, i)] = 0.0;
-        }
-    }
     let score = score_for.map(|_| {
         // The model's own parameters are at their optimum (their gradient is
         // ~0), so the quadratic form measures the extra parameters' pull.
-        let (n, r) = (sup_normal, sup_rhs);
-        let mut n = n;
-        for a in 0..NP {
-            if !accumulate[a] {
-                n[(a, a)] = 1.0;
-            }
-        }
-        Cholesky::new(n).map_or(f64::INFINITY, |c| r.dot(&c.solve(&r)))
+        Factor::new(&sup_normal, &accumulate)
+            .map_or(f64::INFINITY, |c| sup_rhs.dot(&c.solve(&sup_rhs)))
     });
     Ok(Fit {
         theta,
@@ -542,12 +544,27 @@ fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) ->
 fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
     let obs = window.obs;
     let mut best: Option<Start> = None;
-    let consider = |best: &mut Option<Start>, pos: Vector2<f64>, vel: Vector2<f64>, rot: f64| {
+    // The pass of a candidate that lost, reused for the next one.
+    let mut spare: Option<PhasedPass> = None;
+    let mut consider = |best: &mut Option<Start>,
+                        pos: Vector2<f64>,
+                        vel: Vector2<f64>,
+                        rot: f64,
+                        from_hint: bool| {
         let mut theta = start_theta(pos, vel, period_s);
         theta[IR] = rot;
-        let start = Start::at(obs, without_inactive_motion(theta, model));
+        let start = Start::at(
+            obs,
+            without_inactive_motion(theta, model),
+            from_hint,
+            spare.take(),
+        );
         if start.cost.is_finite() && best.as_ref().is_none_or(|b| start.cost < b.cost) {
-            *best = Some(start);
+            if let Some(old) = best.replace(start) {
+                spare = old.pass;
+            }
+        } else {
+            spare = start.pass;
         }
     };
     if let Some(Hint {
@@ -556,7 +573,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
         turn_rate_rad_s,
     }) = window.hint
     {
-        consider(&mut best, position_m, velocity_mps, turn_rate_rad_s);
+        consider(&mut best, position_m, velocity_mps, turn_rate_rad_s, true);
         // A hint whose residuals are a few sigma is start enough.
         if best
             .as_ref()
@@ -575,7 +592,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
         for start in 0..n {
             let (i, j, k) = (start, (start + third) % n, (start + 2 * third) % n);
             if let Some((v, _)) = paper::trio_fix(&sweep[i], &sweep[j], &sweep[k], period_s) {
-                consider(&mut best, v, Vector2::zeros(), 0.0);
+                consider(&mut best, v, Vector2::zeros(), 0.0, false);
                 tried += 1;
                 if tried == 2 {
                     break;
@@ -587,31 +604,24 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
 }
 
 /// A starting point: the parameters with their best beam phase, the cost there
-/// and, for windows of up to `PHASED_MAX_HITS` hits, the pass it came from.
+/// and the pass it came from.
 struct Start {
     theta: Vec6,
     cost: f64,
-    pass: Option<Box<PhasedPass>>,
+    pass: Option<PhasedPass>,
+    /// Whether it is the previous fix's (rather than a closed-form trio's).
+    from_hint: bool,
 }
 
 impl Start {
-    fn at(obs: &[Observation], theta: Vec6) -> Self {
-        match PhasedPass::new(obs, &theta) {
-            Some(pass) => Self {
-                theta: pass.theta,
-                cost: pass.cost,
-                pass: Some(Box::new(pass)),
-            },
-            None => {
-                let (tn, cost) = phase_and_cost(obs, &theta);
-                let mut theta = theta;
-                theta[ITN] = tn;
-                Self {
-                    theta,
-                    cost,
-                    pass: None,
-                }
-            }
+    /// The start at `theta`, in `buffer`'s storage when given one.
+    fn at(obs: &[Observation], theta: Vec6, from_hint: bool, buffer: Option<PhasedPass>) -> Self {
+        let pass = PhasedPass::new(obs, &theta, buffer);
+        Self {
+            theta: pass.theta,
+            cost: pass.cost,
+            pass: Some(pass),
+            from_hint,
         }
     }
 }
@@ -851,7 +861,7 @@ fn obs_exceed(obs: &[Observation], model: Model) -> bool {
 fn velocity_score(obs: &[Observation], excluded: &[usize], fit: &Fit, cv: Model) -> f64 {
     fit.score.unwrap_or_else(|| {
         let (_, normal, rhs) = evaluate(obs, excluded, &fit.theta, cv);
-        Cholesky::new(normal).map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
+        Factor::new(&normal, &cv.active()).map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
     })
 }
 
@@ -967,6 +977,7 @@ fn first_fit(
     let obs = window.obs;
     let theta0 = start.theta;
     let screen = !clean_start;
+    let first_motion = model.motion;
     let mut result = Attempt::run_from(
         window,
         theta0,
@@ -974,26 +985,39 @@ fn first_fit(
         cfg,
         Vec::new(),
         screen,
-        start.pass.as_deref(),
+        start.pass.as_ref(),
     );
     if result.is_err() && model.motion == FitMotion::ConstantTurn {
         model = model.with_motion(FitMotion::ConstantVelocity);
         result = Attempt::run(window, theta0, model, cfg, Vec::new(), screen);
     }
-    if result.is_err() && !clean_start {
-        // The start may have been in the wrong basin. (From a clean start the
-        // failure is the data's, and restarts cannot mend it.)
-        for theta in restart_candidates(window, period_s) {
+    if result.is_err() && !clean_start && !start.from_hint {
+        // A trio start may have been in the wrong basin. (From a clean start the
+        // failure is the data's, and restarts cannot mend it; nor from the
+        // previous fix, whose basin is the vessel's: its start is not clean
+        // because of the window's hits, a manoeuvre or a spurious one, and the
+        // trios of the same hits are no better. On the daemon's benchmark fleet
+        // 5 of 21,000 such restarts gave a fix.) The start's own trio is not
+        // tried again with the model it already failed with.
+        let tried = (first_motion == model.motion).then_some(theta0);
+        for theta in restart_candidates(window, period_s)
+            .into_iter()
+            .filter(|t| Some(*t) != tried)
+        {
             if let Ok(a) = Attempt::run(window, theta, model, cfg, Vec::new(), true) {
                 result = Ok(a);
                 break;
             }
         }
     }
-    if result.is_err() && model.motion == FitMotion::ConstantVelocity && model.rate_prior.is_some()
+    if result.is_err()
+        && model.motion == FitMotion::ConstantVelocity
+        && model.rate_prior.is_some()
+        && first_motion != FitMotion::ConstantTurn
     {
         // A vessel that changes heading fast enough defeats the straight-line
         // model; with the antenna rate known, the turn model can still fit.
+        // (Not when the first attempt was that very fit.)
         let ct = model.with_motion(FitMotion::ConstantTurn);
         if let Ok(a) = Attempt::run(window, theta0, ct, cfg, Vec::new(), screen) {
             result = Ok(a);
@@ -1081,9 +1105,16 @@ fn refine_motion(
             }
         }
         FitMotion::ConstantTurn if window.want_antenna_sample => {
-            sample = best
-                .refit(window, best.fit.theta, free_of_prior(best.model), cfg)
-                .and_then(|a| antenna_rate_sample(&a.fit, obs.len() - a.excluded.len()));
+            sample = best.model.rate_prior.map_or_else(
+                || antenna_rate_sample(&best.fit, obs.len() - best.excluded.len()),
+                |prior| {
+                    antenna_rate_sample_without_prior(
+                        &best.fit,
+                        prior,
+                        obs.len() - best.excluded.len(),
+                    )
+                },
+            );
         }
         FitMotion::Static | FitMotion::ConstantTurn | FitMotion::Snapshot => {}
     }
@@ -1140,6 +1171,34 @@ fn antenna_rate_sample(fit: &Fit, hits: usize) -> Option<(f64, f64)> {
     (fit.cov[(IP, IP)] > 0.0 && var > 0.0).then(|| (TAU / p - fit.theta[IR], var * hits as f64))
 }
 
+/// [`antenna_rate_sample`] of the fit the window would give without the rate
+/// prior, from the fit with it, with no second fit: the prior is the
+/// pseudo-observation `h = r - (2 pi / P - a) = 0` of weight `w`, so the data
+/// alone give `2 pi / P - r` the variance `V = q / (1 - w q)` (`q` the variance
+/// of `h` under the prior fit; Sherman–Morrison) and, one Gauss–Newton step from
+/// the prior fit's optimum, the value `a - h (1 + w V)`. The refit it replaces
+/// iterates that step to convergence; the difference is of second order in a
+/// correction that is itself small against the sample's spread.
+fn antenna_rate_sample_without_prior(
+    fit: &Fit,
+    prior: RatePrior,
+    hits: usize,
+) -> Option<(f64, f64)> {
+    let p = fit.theta[IP];
+    let gp = TAU / (p * p);
+    let q = gp * gp * fit.cov[(IP, IP)] + fit.cov[(IR, IR)] + 2.0 * gp * fit.cov[(IP, IR)];
+    let w = 1.0 / (prior.sigma_rad_s * prior.sigma_rad_s);
+    let data_share = 1.0 - w * q;
+    // A window that says (next to) nothing of the turn gives no sample.
+    if !(q > 0.0 && data_share > 1e-9) {
+        return None;
+    }
+    let var = q / data_share;
+    let h = fit.theta[IR] - (TAU / p - prior.rate_rad_s);
+    let rate = prior.rate_rad_s - h * (1.0 + w * var);
+    rate.is_finite().then_some((rate, var * hits as f64))
+}
+
 fn finish(
     window: &Window<'_>,
     fit: Fit,
@@ -1152,16 +1211,17 @@ fn finish(
     let cov = fit.cov.fixed_view::<2, 2>(IX, IX).into_owned();
     let period_s = fit.theta[IP];
     let d = drms(&cov);
-    let used: Vec<Observation> = window
-        .obs
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| !excluded.contains(i))
-        .map(|(_, o)| *o)
-        .collect();
-    let hdop = d / bearing_error_scale_m(&used, position, period_s);
+    let used = || {
+        window
+            .obs
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !excluded.contains(i))
+            .map(|(_, o)| o)
+    };
+    let hdop = d / super::bearing_error_scale_m_of(used(), position, period_s);
     check_limits(d, hdop, cfg)?;
-    let m = used.len();
+    let m = used().count();
     let dof = u32::try_from((m + model.pseudo_observations()).saturating_sub(model.unknowns()))
         .unwrap_or(u32::MAX);
     Ok(Solution {
@@ -1203,7 +1263,7 @@ pub fn crlb(
     let mut theta = start_theta(position_m, velocity_mps, period_s);
     theta[ITN] = phase_for(obs, &theta);
     let (_, normal, _) = evaluate(obs, &[], &theta, model);
-    let inv = Cholesky::new(normal)?.inverse();
+    let inv = Factor::new(&normal, &model.active())?.inverse();
     let block = inv.fixed_view::<2, 2>(IX, IX).into_owned();
     block.iter().all(|x| x.is_finite()).then_some(block)
 }
