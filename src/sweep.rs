@@ -130,11 +130,9 @@ impl PeriodEstimator {
 
     fn median(&self) -> f64 {
         let mut s = self.samples;
-        // The same element a sort would put there, without the sort (it ran for
-        // every hit).
-        *s[..self.len]
-            .select_nth_unstable_by(self.len / 2, f64::total_cmp)
-            .1
+        let s = &mut s[..self.len];
+        s.sort_unstable_by(f64::total_cmp);
+        s[self.len / 2]
     }
 
     /// Feeds the interval between two successive hits of one sensor.

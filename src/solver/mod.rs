@@ -8,7 +8,6 @@
 //! a fix refers to.
 
 pub mod atan;
-mod cholesky;
 pub mod geometry;
 pub mod paper;
 pub mod wls;

@@ -16,9 +16,8 @@
 
 use std::f64::consts::TAU;
 
-use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
+use nalgebra::{Cholesky, Matrix2, SMatrix, SVector, Vector2};
 
-use super::cholesky::Factor;
 use super::geometry::bearing;
 use super::{
     bearing_error_scale_m, check_limits, distinct_sensors, drms, paper, period_from_window,
@@ -443,6 +442,8 @@ fn fit(
     let mut lambda = 0.0_f64;
     let mut iterations = 0;
     let mut converged = false;
+    // The factor of `normal` itself, when the iteration ends on it.
+    let mut final_factor = None;
     while iterations < MAX_ITERATIONS {
         iterations += 1;
         let mut a = normal;
@@ -453,7 +454,7 @@ fn fit(
                 }
             }
         }
-        let Some(chol) = Factor::new(&a, &active) else {
+        let Some(chol) = Cholesky::new(a) else {
             if lambda == 0.0 {
                 lambda = 1e-9;
                 continue;
@@ -472,6 +473,8 @@ fn fit(
             theta = candidate;
             cost = (cost - predicted_decrease).max(0.0);
             converged = true;
+            // Undamped, so `a` was `normal`: its factor gives the covariance.
+            final_factor = Some(chol);
             break;
         }
         let (c2, n2, r2) = evaluate_with(obs, excluded, &candidate, model, accumulate);
@@ -502,14 +505,26 @@ fn fit(
         return Err(SolveError::NoConvergence { iterations });
     }
     // Inactive parameters come out with zero variance.
-    let cov = Factor::new(&normal, &active)
+    let mut cov = final_factor
+        .or_else(|| Cholesky::new(normal))
         .map(|c| c.inverse())
         .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
+    for (i, on) in active.iter().enumerate() {
+        if !on {
+            cov[(i, i)] = 0.0;
+        }
+    }
     let score = score_for.map(|_| {
         // The model's own parameters are at their optimum (their gradient is
         // ~0), so the quadratic form measures the extra parameters' pull.
-        Factor::new(&sup_normal, &accumulate)
-            .map_or(f64::INFINITY, |c| sup_rhs.dot(&c.solve(&sup_rhs)))
+        let (n, r) = (sup_normal, sup_rhs);
+        let mut n = n;
+        for a in 0..NP {
+            if !accumulate[a] {
+                n[(a, a)] = 1.0;
+            }
+        }
+        Cholesky::new(n).map_or(f64::INFINITY, |c| r.dot(&c.solve(&r)))
     });
     Ok(Fit {
         theta,
@@ -861,7 +876,7 @@ fn obs_exceed(obs: &[Observation], model: Model) -> bool {
 fn velocity_score(obs: &[Observation], excluded: &[usize], fit: &Fit, cv: Model) -> f64 {
     fit.score.unwrap_or_else(|| {
         let (_, normal, rhs) = evaluate(obs, excluded, &fit.theta, cv);
-        Factor::new(&normal, &cv.active()).map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
+        Cholesky::new(normal).map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
     })
 }
 
@@ -1263,7 +1278,7 @@ pub fn crlb(
     let mut theta = start_theta(position_m, velocity_mps, period_s);
     theta[ITN] = phase_for(obs, &theta);
     let (_, normal, _) = evaluate(obs, &[], &theta, model);
-    let inv = Factor::new(&normal, &model.active())?.inverse();
+    let inv = Cholesky::new(normal)?.inverse();
     let block = inv.fixed_view::<2, 2>(IX, IX).into_owned();
     block.iter().all(|x| x.is_finite()).then_some(block)
 }
