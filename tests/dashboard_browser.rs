@@ -412,12 +412,14 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
     }
     assert_eq!(first["zone"], "32U", "{first}");
     assert_eq!(first["overlay"], "shown", "{first}");
-    // The coverage endpoint may or may not be in this build; the toggle must
-    // know which.
-    assert!(
-        first["coverage"] == "unavailable" || first["coverage"] == "loaded",
-        "{first}"
-    );
+    // The daemon serves the live coverage map; the page loads it (a debug build
+    // renders it in a few seconds) and the toggle knows.
+    let settled = browser
+        .wait_for("the coverage layer to load or fail", |s| {
+            s["coverage"] != "checking"
+        })
+        .await;
+    assert_eq!(settled["coverage"], "loaded", "{settled}");
 
     // They update: newer data, more messages, more frames, and a moving vessel
     // (the demo's E-211000001 and E-211000002 are under way) moved.
@@ -489,8 +491,8 @@ async fn the_dashboard_draws_the_demos_vessels_ellipses_and_sensors_and_follows_
     );
 
     // The coverage layer against its contract: a raster whose pixels span the
-    // extent in X-Beamfix-Extent-Utm-M. This build may not serve one, so the
-    // page's fetch is given a 200 m square of magenta around the view's centre.
+    // extent in X-Beamfix-Extent-Utm-M. The page's fetch is given, in place of the
+    // live map, a 200 m square of magenta around the view's centre.
     let frames = number(&browser.summary().await, "/frames");
     browser.script(COVERAGE_STUB_JS).await;
     let loaded = browser

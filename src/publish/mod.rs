@@ -6,8 +6,8 @@
 //! [`app`] builds the router from an [`AppState`], so handlers are tested without
 //! a server; [`metrics_app`] is the separate metrics port.
 
-pub mod dashboard;
 pub mod coverage;
+pub mod dashboard;
 pub mod dto;
 pub mod error;
 pub mod outbox;
