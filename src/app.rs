@@ -124,6 +124,7 @@ impl App {
         };
         let (events, _) = broadcast::channel(server.ws_broadcast_capacity);
         let metrics = Metrics::new().context("metrics registry")?;
+        warn_about_access(&config);
         tracing::info!(
             udp = %addrs.udp,
             tcp = %addrs.tcp,
@@ -177,16 +178,17 @@ impl App {
             config.server.hit_queue_capacity,
         );
 
+        let gate = Arc::new(ingest::Gate::new(config.clone()));
         tasks.spawn(ingest::udp::run(
             self.udp,
-            config.clone(),
+            gate.clone(),
             hit_tx.clone(),
             metrics.clone(),
             shutdown.clone(),
         ));
         tasks.spawn(ingest::tcp::run(
             self.tcp,
-            config.clone(),
+            gate.clone(),
             hit_tx.clone(),
             metrics.clone(),
             shutdown.clone(),
@@ -206,6 +208,7 @@ impl App {
                 metrics: metrics.clone(),
                 clock,
                 active_reported: 0,
+                evicted_reported: 0,
                 snapshot_due: false,
                 graveyard: Vec::new(),
             };
@@ -234,6 +237,7 @@ impl App {
             shutdown: shutdown.clone(),
             ws_slots: Arc::new(Semaphore::new(config.server.ws_max_clients)),
             clock,
+            gate,
         };
         let router = publish::app(state);
         let token = shutdown.clone();
@@ -277,6 +281,35 @@ impl App {
             tracing::info!("stopped");
         }
         Ok(())
+    }
+}
+
+/// Says loudly, at start, what the configuration leaves open.
+fn warn_about_access(config: &Config) {
+    if config.auth.allow_unauthenticated {
+        tracing::warn!(
+            "AUTHENTICATION OFF: auth.allow_unauthenticated = true, so UNSIGNED HITS ARE \
+             ACCEPTED from anyone who can reach the ingest ports. For demos only; never \
+             in service."
+        );
+    }
+    let keyless = config.auth.sensors_without_key(&config.network);
+    if !keyless.is_empty() {
+        tracing::warn!(
+            sensors = ?keyless,
+            "these sensors have no key in [auth.keys]: {}",
+            if config.auth.allow_unauthenticated {
+                "only their unsigned hits are accepted"
+            } else {
+                "every hit of theirs will be rejected"
+            }
+        );
+    }
+    if config.api.read_is_open() {
+        tracing::warn!("api.read_tokens is empty: reading the REST API and the stream needs no token");
+    }
+    if config.api.admin_tokens.is_empty() {
+        tracing::info!("api.admin_tokens is empty: POST /api/v1/hits is refused");
     }
 }
 
@@ -378,6 +411,8 @@ struct EngineDriver {
     clock: Clock,
     /// This shard's share of `vessels_active`, as last added to the gauge.
     active_reported: i64,
+    /// This shard's emitter evictions, as last added to the counter.
+    evicted_reported: u64,
     /// A snapshot round is under way (the tick came, the round is not done).
     snapshot_due: bool,
     /// Vessels of replaced snapshots, freed a few at a time.
@@ -561,6 +596,11 @@ impl EngineDriver {
 
     fn expire(&mut self) {
         let gone = self.engine.expire(self.clock.now_ns(), wall_clock_ns());
+        let evicted = self.engine.evicted_emitters();
+        self.metrics
+            .emitters_evicted
+            .inc_by(evicted.saturating_sub(self.evicted_reported));
+        self.evicted_reported = evicted;
         for emitter in &gone {
             self.metrics.tracks_expired.inc();
             tracing::info!(emitter = %emitter, "track expired");
@@ -580,10 +620,20 @@ impl EngineDriver {
 /// looping with a new seed each round) over UDP for the first half of the sensors
 /// and TCP for the rest, with each vessel's track logged every few seconds.
 pub async fn demo(
-    config: Config,
+    mut config: Config,
     mut scenario: crate::sim::Scenario,
     speed: f64,
 ) -> anyhow::Result<()> {
+    // The demo signs its own feed: sensors without a configured key get a random
+    // one, so the daemon checks every hit as it would in service.
+    crate::auth::fill_missing_keys(&mut config.auth, &config.network, &mut rand::rng());
+    let mut signer = crate::auth::Signer::new(
+        &config.auth,
+        &config.network,
+        &scenario.config.network,
+        u64::try_from(wall_clock_ns() / 1000).unwrap_or(0),
+    );
+    tracing::info!("demo: the simulated sensors sign their hits with per-sensor keys");
     let app = App::bind(config).await?;
     let addrs = app.addrs();
     tracing::info!(
@@ -619,8 +669,15 @@ pub async fn demo(
             speed,
             "demo: feeding the simulated Rhine scenario"
         );
-        let report =
-            crate::feed::send(&out.hits, &scenario.config.network, route, speed, &shutdown).await?;
+        let report = crate::feed::send_signed(
+            &out.hits,
+            &scenario.config.network,
+            Some(&mut signer),
+            route,
+            speed,
+            &shutdown,
+        )
+        .await?;
         tracing::info!(?report, "demo: scenario round finished");
         scenario.simulation.seed = scenario.simulation.seed.wrapping_add(1);
     }

@@ -122,6 +122,10 @@ pub struct SimulateArgs {
     /// With `--send`: replay speed, times real time.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
+    /// With `--send`: sign each hit with the sensor keys of this daemon config
+    /// (its `[auth.keys]`); without it, the scenario's own `[auth.keys]`, if any.
+    #[arg(long)]
+    pub keys_from: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -240,7 +244,22 @@ pub fn simulate(args: &SimulateArgs) -> Result<()> {
                 crate::app::shutdown_signal().await;
                 token.cancel();
             });
-            crate::feed::send(&out.hits, net, |_| target, args.speed, &shutdown).await
+            let keys = match &args.keys_from {
+                Some(p) => Config::from_path(p).with_context(|| format!("{}", p.display()))?,
+                None => scenario.config.clone(),
+            };
+            let mut signer = crate::auth::Signer::new(
+                &keys.auth,
+                &keys.network,
+                net,
+                u64::try_from(crate::app::wall_clock_ns() / 1000).unwrap_or(0),
+            );
+            let signer = signer.signs().then_some(&mut signer);
+            if signer.is_none() {
+                tracing::warn!("no sensor keys: sending unsigned hits");
+            }
+            crate::feed::send_signed(&out.hits, net, signer, |_| target, args.speed, &shutdown)
+                .await
         })?;
         tracing::info!(?report, "sent");
     } else {

@@ -26,6 +26,10 @@ pub const SCENARIO_KEYS: [&str; 2] = ["simulation", "vessels"];
 /// `[tracking]`). They are parsed on their own, so [`RawConfig`] keeps its shape.
 pub const DAEMON_KEYS: [&str; 2] = ["server", "tracking"];
 
+/// Top-level keys of the hardening settings (`[auth]`, `[limits]`, `[api]`),
+/// parsed on their own like [`DAEMON_KEYS`].
+pub const HARDENING_KEYS: [&str; 3] = ["auth", "limits", "api"];
+
 /// Prefix of the environment variables that override file keys:
 /// `BEAMFIX_SERVER__HTTP_ADDR=0.0.0.0:8080` sets `server.http_addr`.
 pub const ENV_PREFIX: &str = "BEAMFIX_";
@@ -55,6 +59,12 @@ pub enum ConfigError {
     Frame(#[from] GeoError),
     #[error("environment variable {name}: {reason}")]
     Env { name: String, reason: &'static str },
+    #[error(transparent)]
+    Auth(#[from] crate::auth::AuthConfigError),
+    #[error(transparent)]
+    Limits(#[from] crate::admission::LimitsError),
+    #[error(transparent)]
+    Api(#[from] crate::api_access::ApiConfigError),
 }
 
 // ---------------------------------------------------------------------------
@@ -466,6 +476,12 @@ pub struct Config {
     pub server: ServerConfig,
     /// The per-vessel motion filter (`[tracking]`).
     pub tracking: TrackingConfig,
+    /// Sensor keys and whether unsigned hits are accepted (`[auth]`).
+    pub auth: crate::auth::AuthConfig,
+    /// Rate limits and caps against hostile input (`[limits]`).
+    pub limits: crate::admission::LimitsConfig,
+    /// Who may use the HTTP API, and from which web origins (`[api]`).
+    pub api: crate::api_access::ApiConfig,
 }
 
 fn check_positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
@@ -519,10 +535,25 @@ impl Config {
             Some(v) => v.try_into()?,
             None => RawTracking::default(),
         };
+        let raw_auth: crate::auth::RawAuth = match table.remove("auth") {
+            Some(v) => v.try_into()?,
+            None => crate::auth::RawAuth::default(),
+        };
+        let raw_limits: crate::admission::RawLimits = match table.remove("limits") {
+            Some(v) => v.try_into()?,
+            None => crate::admission::RawLimits::default(),
+        };
+        let raw_api: crate::api_access::RawApi = match table.remove("api") {
+            Some(v) => v.try_into()?,
+            None => crate::api_access::RawApi::default(),
+        };
         let raw: RawConfig = toml::Value::Table(table).try_into()?;
         let mut config = Self::validate(raw)?;
         config.server = ServerConfig::validate(&raw_server)?;
         config.tracking = TrackingConfig::validate(&raw_tracking)?;
+        config.auth = crate::auth::AuthConfig::validate(&raw_auth, &config.network)?;
+        config.limits = crate::admission::LimitsConfig::validate(&raw_limits)?;
+        config.api = crate::api_access::ApiConfig::validate(&raw_api)?;
         Ok(config)
     }
 
@@ -592,6 +623,9 @@ impl Config {
             ),
             server: ServerConfig::validate(&RawServer::default())?,
             tracking: TrackingConfig::validate(&RawTracking::default())?,
+            auth: crate::auth::AuthConfig::default(),
+            limits: crate::admission::LimitsConfig::default(),
+            api: crate::api_access::ApiConfig::default(),
         })
     }
 }

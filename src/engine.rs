@@ -252,6 +252,12 @@ impl Engine {
         self.tracker.len()
     }
 
+    /// Emitters whose grouping state was evicted at `limits.max_emitters`.
+    #[must_use]
+    pub fn evicted_emitters(&self) -> u64 {
+        self.pipeline.evicted_emitters()
+    }
+
     #[must_use]
     pub fn sensors_online(&self, now_ns: i64) -> usize {
         self.sensors.online(now_ns)

@@ -153,6 +153,18 @@ pub async fn send(
     speed: f64,
     shutdown: &CancellationToken,
 ) -> anyhow::Result<FeedReport> {
+    send_signed(hits, net, None, route, speed, shutdown).await
+}
+
+/// As [`send`], each line signed by `signer` (for the sensors it has keys of).
+pub async fn send_signed(
+    hits: &[Hit],
+    net: &Network,
+    mut signer: Option<&mut crate::auth::Signer>,
+    route: impl Fn(&Hit) -> Target,
+    speed: f64,
+    shutdown: &CancellationToken,
+) -> anyhow::Result<FeedReport> {
     anyhow::ensure!(speed > 0.0 && speed.is_finite(), "speed must be positive");
     let mut report = FeedReport::default();
     let Some(first_t_ns) = hits.first().map(|h| h.t_ns) else {
@@ -178,7 +190,10 @@ pub async fn send(
             let hit = &hits[i];
             i += 1;
             line.clear();
-            serde_json::to_writer(&mut line, &HitRecord::new(hit, net))?;
+            match signer.as_deref_mut() {
+                Some(s) => s.encode(hit, net, &mut line)?,
+                None => serde_json::to_writer(&mut line, &HitRecord::new(hit, net))?,
+            }
             line.push(b'\n');
             match route(hit) {
                 Target::Udp(addr) => {

@@ -47,7 +47,10 @@
 //! - Every rejected input has a reason with a fixed label, for counting.
 //! - Units are in names: `_m`, `_s`, `_ns`, `_deg`, `_mps`.
 
+pub mod admission;
+pub mod api_access;
 pub mod app;
+pub mod auth;
 pub mod cli;
 pub mod config;
 pub mod engine;

@@ -40,6 +40,10 @@ pub struct FleetArgs {
     /// Engine tasks (`server.engine_shards`).
     #[arg(long, default_value_t = 2)]
     pub shards: usize,
+    /// Send plain hit lines (auth.allow_unauthenticated) instead of lines signed
+    /// with per-sensor keys, to measure what authentication costs.
+    #[arg(long)]
+    pub unsigned: bool,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -151,13 +155,20 @@ pub struct Datagram {
 
 /// Packs time-sorted hits into datagrams of at most `max_bytes`, each due when
 /// its first hit is (at `speed` times real time).
+/// Lines are signed with the sensors' keys in `config.auth`, where they have one.
 pub fn pack(hits: &[Hit], config: &Config, speed: f64, max_bytes: usize) -> Result<Vec<Datagram>> {
     let first = hits.first().map_or(0, |h| h.t_ns);
     let mut out: Vec<Datagram> = Vec::new();
-    let mut line = Vec::with_capacity(128);
+    let mut line = Vec::with_capacity(192);
+    let mut signer = crate::auth::Signer::new(
+        &config.auth,
+        &config.network,
+        &config.network,
+        u64::try_from(wall_clock_ns() / 1000).unwrap_or(0),
+    );
     for h in hits {
         line.clear();
-        serde_json::to_writer(&mut line, &HitRecord::new(h, &config.network))?;
+        signer.encode(h, &config.network, &mut line)?;
         line.push(b'\n');
         let due = crate::feed::due_offset(first, h.t_ns, speed);
         match out.last_mut() {
@@ -280,6 +291,18 @@ fn traffic(
     config.solver.method = args.method;
     anyhow::ensure!((1..=64).contains(&args.shards), "--shards must be 1 to 64");
     config.server.engine_shards = args.shards;
+    if args.unsigned {
+        config.auth.allow_unauthenticated = true;
+    } else {
+        crate::auth::fill_missing_keys(&mut config.auth, &config.network, &mut ChaCha8Rng::seed_from_u64(args.seed));
+    }
+    // One sender stands for every sensor, so the per-sensor and per-source rate
+    // limits (sized for real sensors) are lifted well above the offered rate.
+    let lifted = rate as f64 * 10.0;
+    config.limits.sensor_max_hits_per_s = lifted;
+    config.limits.sensor_burst_hits = lifted;
+    config.limits.source_max_lines_per_s = lifted;
+    config.limits.source_burst_lines = lifted;
     let datagrams = pack(&hits, &config, speed, datagram_bytes)?;
     Ok((config, hits, datagrams, speed))
 }

@@ -45,6 +45,12 @@ pub struct Metrics {
     pub tcp_connections: IntGauge,
     pub tcp_connections_rejected: IntCounter,
     pub http_hit_requests: IntCounter,
+    /// UDP source addresses dropped from the rate table to respect its cap.
+    pub sources_evicted: IntCounter,
+    /// Emitters whose grouping state was evicted to respect `limits.max_emitters`.
+    pub emitters_evicted: IntCounter,
+    /// HTTP requests refused by the API's access control, by reason.
+    pub api_denied: IntCounterVec,
 }
 
 /// Label values of [`Metrics::hits_rejected`] for rejections outside the core.
@@ -169,6 +175,19 @@ impl Metrics {
             http_hit_requests: reg!(IntCounter::new(
                 "http_hit_requests_total",
                 "POST /api/v1/hits requests."
+            )?),
+            sources_evicted: reg!(IntCounter::new(
+                "ingest_sources_evicted_total",
+                "UDP source addresses dropped from the rate-limit table at its cap."
+            )?),
+            emitters_evicted: reg!(IntCounter::new(
+                "emitters_evicted_total",
+                "Emitters whose grouping state was evicted at limits.max_emitters."
+            )?),
+            api_denied: reg!(counter_vec(
+                "api_requests_denied_total",
+                "HTTP API requests refused by access control, by reason.",
+                &["reason"]
             )?),
             registry,
         };

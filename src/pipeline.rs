@@ -151,7 +151,8 @@ impl Pipeline {
             .map_or(f64::NAN, |(lat, _)| lat);
         let utm_zone = Arc::from(config.network.frame.zone_label(centre_lat));
         Self {
-            grouper: Grouper::new(config.grouping.clone(), config.radar.clone()),
+            grouper: Grouper::new(config.grouping.clone(), config.radar.clone())
+                .with_limits(crate::sweep::EmitterLimits::of(&config.limits)),
             method,
             config,
             last_fix: HashMap::new(),
@@ -178,6 +179,12 @@ impl Pipeline {
     #[must_use]
     pub fn emitters(&self) -> usize {
         self.grouper.emitters()
+    }
+
+    /// Emitters the grouping stage evicted to respect `limits.max_emitters`.
+    #[must_use]
+    pub fn evicted_emitters(&self) -> u64 {
+        self.grouper.evicted()
     }
 
     /// Forgets emitters silent since `now_ns - emitter_timeout`; returns how many.

@@ -9,6 +9,7 @@
 
 use std::collections::{HashMap, VecDeque};
 
+use crate::admission::TokenBucket;
 use crate::config::{GroupingConfig, RadarConfig};
 use crate::model::{EmitterId, Hit, SensorIndex, NS_PER_S};
 
@@ -23,6 +24,9 @@ const PERIOD_TOLERANCE: f64 = 0.03;
 /// Consecutive disagreeing intervals after which the estimate is reset (the radar
 /// changed speed or mode).
 const PERIOD_RESET_AFTER: u32 = 12;
+/// Hits kept per emitter at most, whatever their times: a real one holds about
+/// sensors x (window rotations + 1), a few dozen.
+const MAX_HISTORY_HITS: usize = 256;
 
 /// Why a hit was not accepted. Each is counted by the caller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -31,6 +35,10 @@ pub enum Rejection {
     TooLate { late_ms: i64 },
     #[error("duplicate of a hit {apart_us} us away from the same sensor")]
     Duplicate { apart_us: i64 },
+    /// The emitter has more hits than `limits.emitter_max_hits_per_s` allows (in
+    /// its own time, after a burst): a flood, not a radar.
+    #[error("emitter over its hit rate")]
+    EmitterFlood,
 }
 
 impl Rejection {
@@ -39,6 +47,7 @@ impl Rejection {
         match self {
             Self::TooLate { .. } => "too_late",
             Self::Duplicate { .. } => "duplicate",
+            Self::EmitterFlood => "emitter_flood",
         }
     }
 }
@@ -190,6 +199,32 @@ struct EmitterState {
     /// Time-sorted.
     history: VecDeque<StoredHit>,
     period: PeriodEstimator,
+    /// Hit budget on the emitter's own clock (made at its first hit).
+    budget: Option<TokenBucket>,
+}
+
+/// Bounds on what hostile traffic can make the grouper hold or do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EmitterLimits {
+    /// Emitters with state at most; a new one beyond evicts the stalest eighth.
+    pub max_emitters: usize,
+    /// Accepted hits per second of the emitter's own hit times, after `burst_hits`.
+    /// Hit times cannot run ahead of the daemon's clock (`ahead_of_clock`), so
+    /// this also bounds the windows solved per emitter per second of real time.
+    pub max_hits_per_s: f64,
+    pub burst_hits: f64,
+}
+
+impl EmitterLimits {
+    /// From the `[limits]` table.
+    #[must_use]
+    pub fn of(limits: &crate::admission::LimitsConfig) -> Self {
+        Self {
+            max_emitters: limits.max_emitters,
+            max_hits_per_s: limits.emitter_max_hits_per_s,
+            burst_hits: limits.emitter_burst_hits,
+        }
+    }
 }
 
 /// Per-emitter grouping of hits into windows.
@@ -200,6 +235,8 @@ pub struct Grouper {
     emitters: HashMap<EmitterId, EmitterState>,
     /// Output buffer reused across windows.
     window: Vec<StoredHit>,
+    limits: Option<EmitterLimits>,
+    evicted: u64,
 }
 
 impl Grouper {
@@ -210,7 +247,39 @@ impl Grouper {
             radar,
             emitters: HashMap::new(),
             window: Vec::new(),
+            limits: None,
+            evicted: 0,
         }
+    }
+
+    /// The same grouper with a cap on emitters and a per-emitter hit budget.
+    #[must_use]
+    pub fn with_limits(mut self, limits: EmitterLimits) -> Self {
+        self.limits = Some(limits);
+        self
+    }
+
+    /// Emitters evicted so far to respect the cap.
+    #[must_use]
+    pub fn evicted(&self) -> u64 {
+        self.evicted
+    }
+
+    /// Forgets the stalest eighth of the emitters (by newest hit), so that a
+    /// stream of new ids costs amortised O(log n) per id.
+    fn evict_stalest(&mut self) {
+        let mut newest: Vec<i64> = self
+            .emitters
+            .values()
+            .map(|st| st.history.back().map_or(i64::MIN, |h| h.t_ns))
+            .collect();
+        let k = newest.len() / 8;
+        let (_, cut, _) = newest.select_nth_unstable(k);
+        let cut = *cut;
+        let before = self.emitters.len();
+        self.emitters
+            .retain(|_, st| st.history.back().map_or(i64::MIN, |h| h.t_ns) > cut);
+        self.evicted += (before - self.emitters.len()) as u64;
     }
 
     /// Number of emitters with state.
@@ -242,6 +311,13 @@ impl Grouper {
 
     /// Adds a hit; when it completes a window, returns the window.
     pub fn push(&mut self, hit: &Hit) -> Result<Grouped<'_>, Rejection> {
+        if let Some(limits) = self.limits {
+            if self.emitters.len() >= limits.max_emitters
+                && !self.emitters.contains_key(&hit.emitter)
+            {
+                self.evict_stalest();
+            }
+        }
         let st = self.emitters.entry(hit.emitter.clone()).or_default();
         let newest = st.history.back().map(|h| h.t_ns);
         if let Some(newest) = newest {
@@ -276,6 +352,14 @@ impl Grouper {
                 apart_us: (h.t_ns - hit.t_ns).abs() / 1000,
             });
         }
+        if let Some(limits) = self.limits {
+            let budget = st.budget.get_or_insert_with(|| {
+                TokenBucket::new(limits.max_hits_per_s, limits.burst_hits, hit.t_ns)
+            });
+            if !budget.try_take(hit.t_ns) {
+                return Err(Rejection::EmitterFlood);
+            }
+        }
         let previous_same_sensor = st
             .history
             .range(..pos)
@@ -305,7 +389,9 @@ impl Grouper {
         let keep_s = (w + 0.5) * period_s.unwrap_or(self.radar.period_max_s);
         let newest_ns = st.history.back().map_or(hit.t_ns, |h| h.t_ns);
         let horizon = newest_ns - (keep_s * NS_PER_S) as i64;
-        while st.history.front().is_some_and(|h| h.t_ns < horizon) {
+        while st.history.front().is_some_and(|h| h.t_ns < horizon)
+            || st.history.len() > MAX_HISTORY_HITS
+        {
             st.history.pop_front();
         }
         if !is_newest {

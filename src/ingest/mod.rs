@@ -3,6 +3,7 @@
 //! queue (counted, `queue_full`); TCP and HTTP wait (backpressure to the sender).
 
 pub mod frame;
+pub mod gate;
 pub mod tcp;
 pub mod udp;
 
@@ -12,10 +13,11 @@ use tokio::sync::mpsc;
 
 use tokio::time::Instant;
 
-use crate::config::Config;
+use crate::auth::{AuthError, Verified};
 use crate::metrics::{Metrics, TransportCounters};
 use crate::model::Hit;
 use crate::wire::{Decoder, WireError};
+pub use gate::{Gate, Rejected};
 
 /// How a hit reached the daemon.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -120,7 +122,7 @@ pub fn shard_of(emitter: &str, n: usize) -> usize {
 /// Decodes lines of one transport, counting what it receives and rejects.
 #[derive(Debug)]
 pub struct LineDecoder {
-    config: Arc<Config>,
+    gate: Arc<Gate>,
     decoder: Decoder,
     transport: Transport,
     counters: TransportCounters,
@@ -129,9 +131,9 @@ pub struct LineDecoder {
 
 impl LineDecoder {
     #[must_use]
-    pub fn new(config: Arc<Config>, transport: Transport, metrics: &Metrics) -> Self {
+    pub fn new(gate: &Arc<Gate>, transport: Transport, metrics: &Metrics) -> Self {
         Self {
-            config,
+            gate: gate.clone(),
             decoder: Decoder::new(),
             transport,
             counters: metrics.transport(transport),
@@ -139,11 +141,12 @@ impl LineDecoder {
         }
     }
 
-    /// Decodes one line received at `received_at`; a bad line is counted by its
-    /// reason and returned as the error.
-    pub fn decode(&mut self, line: &[u8], received_at: Instant) -> Result<IngestHit, WireError> {
+    /// Checks and decodes one line received at `received_at`; a bad line is
+    /// counted by its reason, logged (rate-limited) and returned as the error.
+    pub fn decode(&mut self, line: &[u8], received_at: Instant) -> Result<IngestHit, Rejected> {
         self.counters.received.inc();
-        match self.decoder.decode_line(line, &self.config.network) {
+        let now_ns = self.gate.now_ns(received_at);
+        match self.screen(line, now_ns, crate::app::wall_clock_ns()) {
             Ok(hit) => Ok(IngestHit {
                 hit,
                 transport: self.transport,
@@ -151,9 +154,60 @@ impl LineDecoder {
             }),
             Err(e) => {
                 self.reject(e.reason());
+                self.gate.log_rejection(self.transport, &e, now_ns);
                 Err(e)
             }
         }
+    }
+
+    /// The checks, cheapest first: length, signature and replay (before any
+    /// JSON), the hit itself, its agreement with the signed header, its age, and
+    /// its sensor's rate.
+    fn screen(&mut self, line: &[u8], now_ns: i64, wall_ns: i64) -> Result<Hit, Rejected> {
+        if line.len() > crate::wire::MAX_LINE_BYTES {
+            return Err(WireError::TooLong {
+                len: line.len(),
+                max: crate::wire::MAX_LINE_BYTES,
+            }
+            .into());
+        }
+        let config = self.gate.config();
+        let verified = self.gate.auth().verify(line, &config.network)?;
+        let (payload, signed) = match verified {
+            Verified::Signed {
+                sensor,
+                seq,
+                payload,
+            } => (payload, Some((sensor, seq))),
+            Verified::Unsigned(payload) => (payload, None),
+        };
+        let mut hit = self.decoder.decode_line(payload, &config.network)?;
+        if let Some((sensor, seq)) = signed {
+            if hit.sensor != sensor || hit.seq.is_some_and(|s| s != seq) {
+                return Err(AuthError::Mismatch.into());
+            }
+            hit.seq = Some(seq);
+        }
+        crate::admission::check_not_stale(hit.t_ns, wall_ns, config.limits.max_clock_behind_ns)?;
+        if !self.gate.admit_sensor(hit.sensor, now_ns) {
+            return Err(Rejected::SensorRate);
+        }
+        Ok(hit)
+    }
+
+    /// Counts (and logs) a line rejected before it was looked at: a source over
+    /// its rate, a datagram too long.
+    pub fn reject_unread(&mut self, error: &Rejected, received_at: Instant) {
+        self.counters.received.inc();
+        self.reject(error.reason());
+        self.gate
+            .log_rejection(self.transport, error, self.gate.now_ns(received_at));
+    }
+
+    /// The shared checks.
+    #[must_use]
+    pub fn gate(&self) -> &Arc<Gate> {
+        &self.gate
     }
 
     /// Counts a line rejected before decoding (framing) or after (queue).

@@ -13,8 +13,8 @@ use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
 use super::frame::LineFramer;
-use super::{HitSender, LineDecoder, Transport};
-use crate::config::Config;
+use super::{Gate, HitSender, LineDecoder, Rejected, Transport};
+use crate::admission::TokenBucket;
 use crate::metrics::Metrics;
 use crate::wire::MAX_LINE_BYTES;
 
@@ -24,13 +24,13 @@ const READ_BYTES: usize = 16 * 1024;
 /// Accepts until `shutdown`; connections run on `tasks`.
 pub async fn run(
     listener: TcpListener,
-    config: Arc<Config>,
+    gate: Arc<Gate>,
     hits: HitSender,
     metrics: Metrics,
     shutdown: CancellationToken,
     tasks: TaskTracker,
 ) {
-    let slots = Arc::new(Semaphore::new(config.server.tcp_max_connections));
+    let slots = Arc::new(Semaphore::new(gate.config().server.tcp_max_connections));
     loop {
         let accepted = tokio::select! {
             biased;
@@ -50,8 +50,8 @@ pub async fn run(
             tracing::warn!(%peer, "TCP connection refused: connection limit reached");
             continue;
         };
-        let (config, hits, metrics, shutdown) = (
-            config.clone(),
+        let (gate, hits, metrics, shutdown) = (
+            gate.clone(),
             hits.clone(),
             metrics.clone(),
             shutdown.clone(),
@@ -59,7 +59,7 @@ pub async fn run(
         tasks.spawn(async move {
             metrics.tcp_connections.inc();
             tracing::debug!(%peer, "TCP sensor connected");
-            let end = connection(stream, config, hits, &metrics, shutdown).await;
+            let end = connection(stream, gate, hits, &metrics, shutdown).await;
             metrics.tcp_connections.dec();
             tracing::debug!(%peer, end, "TCP sensor disconnected");
             drop(permit);
@@ -71,13 +71,20 @@ pub async fn run(
 /// Serves one connection; returns why it ended.
 async fn connection(
     mut stream: TcpStream,
-    config: Arc<Config>,
+    gate: Arc<Gate>,
     hits: HitSender,
     metrics: &Metrics,
     shutdown: CancellationToken,
 ) -> &'static str {
-    let idle = config.server.tcp_idle_timeout;
-    let mut decoder = LineDecoder::new(config, Transport::Tcp, metrics);
+    let idle = gate.config().server.tcp_idle_timeout;
+    let limits = &gate.config().limits;
+    // The connection is the source: its lines are limited before any decoding.
+    let mut source = TokenBucket::new(
+        limits.source_max_lines_per_s,
+        limits.source_burst_lines,
+        gate.now_ns(Instant::now()),
+    );
+    let mut decoder = LineDecoder::new(&gate, Transport::Tcp, metrics);
     let mut framer = LineFramer::new(MAX_LINE_BYTES);
     let mut buf = vec![0_u8; READ_BYTES];
     loop {
@@ -92,9 +99,14 @@ async fn connection(
             Ok(Ok(n)) => n,
         };
         let now = Instant::now();
+        let now_ns = gate.now_ns(now);
         if n == 0 {
             if let Some(line) = framer.finish() {
                 let decoded = match line {
+                    Ok(_) if !source.try_take(now_ns) => {
+                        decoder.reject_unread(&Rejected::SourceRate, now);
+                        None
+                    }
                     Ok(l) => decoder.decode(l, now).ok(),
                     Err(t) => {
                         decoder.too_long(t.len);
@@ -113,6 +125,10 @@ async fn connection(
         loop {
             let decoded = match framer.next_line() {
                 None => break,
+                Some(Ok(_)) if !source.try_take(now_ns) => {
+                    decoder.reject_unread(&Rejected::SourceRate, now);
+                    None
+                }
                 Some(Ok(line)) => decoder.decode(line, now).ok(),
                 Some(Err(t)) => {
                     decoder.too_long(t.len);

@@ -9,8 +9,8 @@ use tokio::net::UdpSocket;
 use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 
-use super::{HitSender, LineDecoder, QueueError, Transport};
-use crate::config::Config;
+use super::{Gate, HitSender, LineDecoder, QueueError, Rejected, Transport};
+use crate::admission::SourceLimiter;
 use crate::metrics::{reason, Metrics};
 use crate::wire;
 
@@ -35,12 +35,20 @@ pub fn bind(addr: std::net::SocketAddr, recv_buffer_bytes: usize) -> std::io::Re
 /// Receives until `shutdown`.
 pub async fn run(
     socket: UdpSocket,
-    config: Arc<Config>,
+    gate: Arc<Gate>,
     hits: HitSender,
     metrics: Metrics,
     shutdown: CancellationToken,
 ) {
-    let mut decoder = LineDecoder::new(config, Transport::Udp, &metrics);
+    let limits = gate.config().limits.clone();
+    let mut decoder = LineDecoder::new(&gate, Transport::Udp, &metrics);
+    // Per source address, before any decoding: a flood from one address costs a
+    // hash lookup per line, not an HMAC.
+    let mut sources = SourceLimiter::new(
+        limits.source_max_lines_per_s,
+        limits.source_burst_lines,
+        limits.max_sources,
+    );
     let mut buf = vec![0_u8; MAX_DATAGRAM_BYTES];
     loop {
         let received = tokio::select! {
@@ -48,8 +56,8 @@ pub async fn run(
             () = shutdown.cancelled() => break,
             r = socket.recv_from(&mut buf) => r,
         };
-        let n = match received {
-            Ok((n, _peer)) => n,
+        let (n, peer) = match received {
+            Ok(r) => r,
             Err(e) => {
                 // A socket error concerns one datagram (for example an ICMP error
                 // reported back); the socket stays usable.
@@ -59,7 +67,23 @@ pub async fn run(
         };
         metrics.udp_datagrams.inc();
         let now = Instant::now();
+        if n > limits.max_datagram_bytes {
+            let e = Rejected::DatagramTooLong {
+                len: n,
+                max: limits.max_datagram_bytes,
+            };
+            decoder.reject_unread(&e, now);
+            continue;
+        }
+        let now_ns = gate.now_ns(now);
         for line in wire::lines(&buf[..n]) {
+            let evicted = sources.evicted();
+            let admitted = sources.admit(&peer.ip(), now_ns);
+            metrics.sources_evicted.inc_by(sources.evicted() - evicted);
+            if !admitted {
+                decoder.reject_unread(&Rejected::SourceRate, now);
+                continue;
+            }
             let Ok(hit) = decoder.decode(line, now) else {
                 continue;
             };

@@ -5,6 +5,7 @@
 //! [`app`] builds the router from an [`AppState`], so handlers are tested without
 //! a server; [`metrics_app`] is the separate metrics port.
 
+pub mod access;
 pub mod dto;
 pub mod error;
 pub mod outbox;
@@ -109,11 +110,15 @@ pub struct AppState {
     /// One permit per WebSocket client allowed.
     pub ws_slots: Arc<Semaphore>,
     pub clock: Clock,
+    /// The checks every hit line passes (`POST /api/v1/hits` shares them with
+    /// UDP and TCP).
+    pub gate: Arc<crate::ingest::Gate>,
 }
 
 /// The HTTP API.
 pub fn app(state: AppState) -> Router {
     let body_limit = state.views.config().server.http_max_body_bytes;
+    let cors = access::cors(&state.views.config().api);
     Router::new()
         .route("/healthz", get(rest::healthz))
         .route("/readyz", get(rest::readyz))
@@ -127,6 +132,12 @@ pub fn app(state: AppState) -> Router {
         .route("/api/v1/hits", post(rest::post_hits))
         .route("/api/v1/stream", get(ws::stream))
         .layer(DefaultBodyLimit::max(body_limit))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            access::require_scope,
+        ))
+        // Outside the token check, so a browser's preflight is answered.
+        .layer(cors)
         .with_state(state)
 }
 
@@ -165,10 +176,26 @@ mod tests {
     /// end of its hit queue.
     type Held = (mpsc::Receiver<IngestHit>, watch::Sender<Arc<Snapshot>>);
 
+    const READ_TOKEN: &str = "reader-0123456789abcdef";
+    const ADMIN_TOKEN: &str = "admin-0123456789abcdef";
+
+    fn bearer(token: &str) -> String {
+        format!("Bearer {token}")
+    }
+
     fn state() -> (AppState, Held, Arc<Config>) {
         let mut scenario = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
         scenario.simulation.duration_s = 60.0;
-        let config = Arc::new(scenario.config.clone());
+        let mut config = scenario.config.clone();
+        config.api = crate::api_access::ApiConfig::validate(&crate::api_access::RawApi {
+            read_tokens: vec![READ_TOKEN.into()],
+            admin_tokens: vec![ADMIN_TOKEN.into()],
+            cors_allowed_origins: vec!["https://vts.example.org".into()],
+        })
+        .expect("api config");
+        // These tests are about the API, not the signatures.
+        config.auth.allow_unauthenticated = true;
+        let config = Arc::new(config);
         let mut engine = Engine::new(config.clone());
         for h in scenario.run().hits {
             engine.push(&h, 0, i64::MAX);
@@ -185,6 +212,7 @@ mod tests {
             shutdown: CancellationToken::new(),
             ws_slots: Arc::new(Semaphore::new(1)),
             clock: Clock::new(),
+            gate: Arc::new(crate::ingest::Gate::new(config.clone())),
         };
         (state, (rx, snapshot_tx), config)
     }
@@ -202,6 +230,7 @@ mod tests {
     async fn vessels_are_listed_from_the_snapshot_without_a_server() {
         let (state, _held, _) = state();
         let request = Request::get("/api/v1/vessels")
+            .header("authorization", bearer(READ_TOKEN))
             .body(Body::empty())
             .expect("request");
         let (status, body) = call(state, request).await;
@@ -215,18 +244,83 @@ mod tests {
     async fn an_upload_queues_good_lines_and_counts_bad_ones() {
         let (state, (mut rx, _snapshots), config) = state();
         let id = &config.network.ids[0];
+        let t = crate::app::wall_clock_ns();
         let body = format!(
-            "{{\"sensor\":\"{id}\",\"emitter\":\"E-1\",\"t_ns\":1}}\nbad\n{{\"sensor\":\"{id}\",\"emitter\":\"E-1\",\"t_ns\":2}}\n"
+            "{{\"sensor\":\"{id}\",\"emitter\":\"E-1\",\"t_ns\":{t}}}\nbad\n{{\"sensor\":\"{id}\",\"emitter\":\"E-1\",\"t_ns\":{}}}\n",
+            t + 1
         );
         let request = Request::post("/api/v1/hits")
+            .header("authorization", bearer(ADMIN_TOKEN))
             .body(Body::from(body))
             .expect("request");
         let (status, reply) = call(state, request).await;
         assert_eq!(status, StatusCode::OK);
         assert_eq!(reply["accepted"], 2);
         assert_eq!(reply["rejected_by_reason"]["malformed"], 1);
-        assert_eq!(rx.recv().await.map(|h| h.hit.t_ns), Some(1));
-        assert_eq!(rx.recv().await.map(|h| h.hit.t_ns), Some(2));
+        assert_eq!(rx.recv().await.map(|h| h.hit.t_ns), Some(t));
+        assert_eq!(rx.recv().await.map(|h| h.hit.t_ns), Some(t + 1));
+    }
+
+    #[tokio::test]
+    async fn reading_needs_a_token_and_uploading_needs_the_admin_scope() {
+        let (state, (mut rx, _snapshots), config) = state();
+        let get = |token: Option<&str>| {
+            let mut r = Request::get("/api/v1/sensors");
+            if let Some(t) = token {
+                r = r.header("authorization", bearer(t));
+            }
+            r.body(Body::empty()).expect("request")
+        };
+        assert_eq!(call(state.clone(), get(None)).await.0, StatusCode::UNAUTHORIZED);
+        assert_eq!(
+            call(state.clone(), get(Some("wrong-token-0123456789"))).await.0,
+            StatusCode::UNAUTHORIZED
+        );
+        assert_eq!(call(state.clone(), get(Some(READ_TOKEN))).await.0, StatusCode::OK);
+        assert_eq!(call(state.clone(), get(Some(ADMIN_TOKEN))).await.0, StatusCode::OK);
+        let id = &config.network.ids[0];
+        let post = |token: &str| {
+            Request::post("/api/v1/hits")
+                .header("authorization", bearer(token))
+                .body(Body::from(format!(
+                    "{{\"sensor\":\"{id}\",\"emitter\":\"E-1\",\"t_ns\":1}}\n"
+                )))
+                .expect("request")
+        };
+        assert_eq!(call(state.clone(), post(READ_TOKEN)).await.0, StatusCode::FORBIDDEN);
+        assert!(rx.try_recv().is_err(), "a refused upload queues nothing");
+        let open = Request::get("/healthz").body(Body::empty()).expect("request");
+        let response = app(state.clone()).oneshot(open).await.expect("infallible");
+        assert_eq!(response.status(), StatusCode::OK, "health needs no token");
+        let denied = state.metrics.api_denied.with_label_values(&["unauthorized"]).get();
+        assert_eq!(denied, 2);
+        assert_eq!(state.metrics.api_denied.with_label_values(&["forbidden"]).get(), 1);
+    }
+
+    #[tokio::test]
+    async fn cors_grants_only_the_configured_origins() {
+        let (state, _held, _) = state();
+        let preflight = |origin: &str| {
+            Request::options("/api/v1/vessels")
+                .header("origin", origin)
+                .header("access-control-request-method", "GET")
+                .header("access-control-request-headers", "authorization")
+                .body(Body::empty())
+                .expect("request")
+        };
+        let allowed = app(state.clone())
+            .oneshot(preflight("https://vts.example.org"))
+            .await
+            .expect("infallible");
+        assert_eq!(
+            allowed.headers().get("access-control-allow-origin").map(|v| v.as_bytes()),
+            Some(b"https://vts.example.org".as_slice())
+        );
+        let other = app(state)
+            .oneshot(preflight("https://evil.example.com"))
+            .await
+            .expect("infallible");
+        assert!(other.headers().get("access-control-allow-origin").is_none());
     }
 
     #[tokio::test]

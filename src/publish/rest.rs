@@ -185,11 +185,7 @@ pub async fn post_hits(State(state): State<AppState>, body: Bytes) -> Result<Res
         return Err(ApiError::Unavailable("shutting down"));
     }
     let received_at = Instant::now();
-    let mut decoder = LineDecoder::new(
-        state.views.config().clone(),
-        Transport::Http,
-        &state.metrics,
-    );
+    let mut decoder = LineDecoder::new(&state.gate, Transport::Http, &state.metrics);
     let mut accepted = 0_u64;
     let mut rejected: BTreeMap<&'static str, u64> = BTreeMap::new();
     for line in wire::lines(&body) {

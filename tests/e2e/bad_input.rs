@@ -5,12 +5,13 @@ use tokio::io::AsyncWriteExt;
 use tokio::net::{TcpStream, UdpSocket};
 
 use crate::helpers::{
-    line, metric, rhine, send_paced, send_paced_on, spawn_app, spawn_app_with, wait_until, Via,
+    line, metric, rhine, send_paced, send_paced_on, spawn_app_with, wait_until, Via,
 };
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_lines_and_unknown_sensors_are_counted_and_harm_no_vessel() {
-    let app = spawn_app().await;
+    // Unsigned lines reach the JSON decoder here (the good ones are signed).
+    let app = spawn_app_with(|c| c.auth.allow_unauthenticated = true).await;
     let traffic = rhine(80.0);
     let (before, after) = traffic.hits.split_at(traffic.hits.len() / 2);
     let (by_http, after) = after.split_at(20);

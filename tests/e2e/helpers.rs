@@ -22,6 +22,18 @@ use tokio_util::sync::CancellationToken;
 /// Longest any single wait in these tests may take before it fails.
 pub const DEADLINE: Duration = Duration::from_secs(20);
 
+/// The admin token of every test daemon (`POST /api/v1/hits`).
+pub const ADMIN_TOKEN: &str = "test-admin-token-0123456789";
+
+/// The key of sensor `k` in every test daemon.
+pub fn test_key(k: usize) -> [u8; 32] {
+    [u8::try_from(k + 1).unwrap_or(u8::MAX); 32]
+}
+
+/// Sequence numbers for signed test lines: one counter for every sensor and
+/// test, so each sensor's numbers only grow.
+static NEXT_SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
 pub struct TestApp {
     pub addrs: Addrs,
     pub metrics: Metrics,
@@ -44,6 +56,11 @@ pub async fn spawn_app_with(adjust: impl FnOnce(&mut Config)) -> TestApp {
     config.server.tcp_addr = any;
     config.server.http_addr = any;
     config.server.metrics_addr = any;
+    // Every sensor has a key and signs its hits (see `line`), as in service.
+    config.auth.keys = (0..config.network.len())
+        .map(|k| beamfix::auth::SensorKey::from_bytes(&test_key(k)).ok())
+        .collect();
+    config.api.admin_tokens = vec![ADMIN_TOKEN.to_owned()];
     adjust(&mut config);
     let app = App::bind(config.clone()).await.expect("bind");
     let addrs = app.addrs();
@@ -96,6 +113,7 @@ impl TestApp {
             .http
             .post(&url)
             .header("content-type", "application/x-ndjson")
+            .bearer_auth(ADMIN_TOKEN)
             .body(body)
             .send()
             .await
@@ -227,8 +245,20 @@ impl Traffic {
     }
 }
 
+/// The line of a hit with its newline: signed with its sensor's key and the next
+/// sequence number when the config has one, plain otherwise.
 pub fn line(hit: &Hit, config: &Config) -> Vec<u8> {
-    let mut v = serde_json::to_vec(&HitRecord::new(hit, &config.network)).expect("JSON");
+    let Some(key) = config.auth.key(hit.sensor) else {
+        let mut v = serde_json::to_vec(&HitRecord::new(hit, &config.network)).expect("JSON");
+        v.push(b'\n');
+        return v;
+    };
+    let seq = NEXT_SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let mut record = HitRecord::new(hit, &config.network);
+    record.seq = Some(seq);
+    let payload = serde_json::to_vec(&record).expect("JSON");
+    let mut v = Vec::new();
+    key.sign_line(config.network.id(hit.sensor), seq, &payload, &mut v);
     v.push(b'\n');
     v
 }

@@ -105,6 +105,8 @@ async fn a_client_that_stops_reading_is_dropped_and_stalls_nobody() {
         c.server.ws_send_queue_messages = 1;
         // The fast paper method makes the large volume this test needs cheap.
         c.solver.method = beamfix::config::Method::Paper;
+        // Two hours of traffic, ending now: its first hits are two hours old.
+        c.limits.max_clock_behind_ns = 3 * 3_600_000_000_000;
     })
     .await;
     let mut slow = tiny_buffer_client(app.addrs.http).await;
