@@ -34,6 +34,11 @@ pub fn test_key(k: usize) -> [u8; 32] {
 /// test, so each sensor's numbers only grow.
 static NEXT_SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
+/// The next sequence number for a signed test line.
+pub fn next_seq() -> u64 {
+    NEXT_SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
 pub struct TestApp {
     pub addrs: Addrs,
     pub metrics: Metrics,
@@ -253,7 +258,7 @@ pub fn line(hit: &Hit, config: &Config) -> Vec<u8> {
         v.push(b'\n');
         return v;
     };
-    let seq = NEXT_SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let seq = next_seq();
     let mut record = HitRecord::new(hit, &config.network);
     record.seq = Some(seq);
     let payload = serde_json::to_vec(&record).expect("JSON");

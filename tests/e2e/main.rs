@@ -4,6 +4,7 @@
 mod helpers;
 
 mod bad_input;
+mod hostile;
 mod rest;
 mod shutdown;
 mod traffic;
