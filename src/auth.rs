@@ -114,22 +114,24 @@ pub fn is_framed(line: &[u8]) -> bool {
         && line[FRAME_VERSION.len()] == b' '
 }
 
-fn hex_value(c: u8) -> Option<u8> {
+fn hex_value(c: u8, upper_too: bool) -> Option<u8> {
     match c {
         b'0'..=b'9' => Some(c - b'0'),
         b'a'..=b'f' => Some(c - b'a' + 10),
-        b'A'..=b'F' => Some(c - b'A' + 10),
+        b'A'..=b'F' if upper_too => Some(c - b'A' + 10),
         _ => None,
     }
 }
 
-/// Decodes hex into `out`, which must be exactly half as long as `hex`.
-fn decode_hex(hex: &[u8], out: &mut [u8]) -> Option<()> {
+/// Decodes hex into `out`, which must be exactly half as long as `hex`. The tag
+/// takes lower case only, so that a line has one encoding and any changed byte
+/// is refused; keys in the config may be written in either case.
+fn decode_hex(hex: &[u8], out: &mut [u8], upper_too: bool) -> Option<()> {
     if hex.len() != 2 * out.len() {
         return None;
     }
     for (o, pair) in out.iter_mut().zip(hex.chunks_exact(2)) {
-        *o = (hex_value(pair[0])? << 4) | hex_value(pair[1])?;
+        *o = (hex_value(pair[0], upper_too)? << 4) | hex_value(pair[1], upper_too)?;
     }
     Some(())
 }
@@ -153,7 +155,7 @@ pub fn parse_frame(line: &[u8]) -> Result<Frame<'_>, AuthError> {
         return Err(AuthError::BadFrame);
     }
     let mut tag = [0_u8; TAG_BYTES];
-    decode_hex(&rest[..TAG_HEX_DIGITS], &mut tag).ok_or(AuthError::BadFrame)?;
+    decode_hex(&rest[..TAG_HEX_DIGITS], &mut tag, false).ok_or(AuthError::BadFrame)?;
     let signed = &rest[TAG_HEX_DIGITS + 1..];
     let mut fields = signed.splitn(3, |b| *b == b' ');
     let sensor = fields.next().ok_or(AuthError::BadFrame)?;
@@ -215,7 +217,7 @@ impl SensorKey {
             return Err(KeyError::NotHex);
         }
         let mut bytes = vec![0_u8; hex.len() / 2];
-        decode_hex(hex, &mut bytes).ok_or(KeyError::NotHex)?;
+        decode_hex(hex, &mut bytes, true).ok_or(KeyError::NotHex)?;
         Self::from_bytes(&bytes)
     }
 
