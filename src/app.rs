@@ -94,6 +94,8 @@ pub struct App {
     config: Arc<Config>,
     udp: UdpSocket,
     tcp: TcpListener,
+    /// TLS for TCP ingest, when `[auth]` names a certificate and key.
+    tcp_tls: Option<Arc<rustls::ServerConfig>>,
     http: TcpListener,
     metrics_listener: TcpListener,
     metrics: Metrics,
@@ -110,6 +112,10 @@ impl App {
         let tcp = TcpListener::bind(server.tcp_addr)
             .await
             .with_context(|| format!("bind TCP {}", server.tcp_addr))?;
+        let tcp_tls = match &config.auth.tcp_tls {
+            Some((cert, key)) => Some(ingest::tls::server_config(cert, key)?),
+            None => None,
+        };
         let http = TcpListener::bind(server.http_addr)
             .await
             .with_context(|| format!("bind HTTP {}", server.http_addr))?;
@@ -125,6 +131,9 @@ impl App {
         let (events, _) = broadcast::channel(server.ws_broadcast_capacity);
         let metrics = Metrics::new().context("metrics registry")?;
         warn_about_access(&config);
+        if config.auth.tcp_tls.is_none() {
+            tracing::info!("TCP ingest is plain text (no auth.tcp_tls_cert_path)");
+        }
         tracing::info!(
             udp = %addrs.udp,
             tcp = %addrs.tcp,
@@ -139,6 +148,7 @@ impl App {
             config: Arc::new(config),
             udp,
             tcp,
+            tcp_tls,
             http,
             metrics_listener,
             metrics,
@@ -193,6 +203,7 @@ impl App {
             metrics.clone(),
             shutdown.clone(),
             tasks.clone(),
+            self.tcp_tls.map(ingest::tls::acceptor),
         ));
         let mut snapshot_rxs = Vec::with_capacity(hit_rxs.len());
         for hit_rx in hit_rxs {

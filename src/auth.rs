@@ -328,6 +328,10 @@ pub struct RawAuth {
     pub allow_unauthenticated: bool,
     /// Sensor id -> key, hex.
     pub keys: BTreeMap<String, String>,
+    /// PEM certificate chain and private key: when both are set, TCP ingest
+    /// takes TLS connections only.
+    pub tcp_tls_cert_path: Option<std::path::PathBuf>,
+    pub tcp_tls_key_path: Option<std::path::PathBuf>,
 }
 
 /// Why `[auth]` is invalid.
@@ -337,6 +341,8 @@ pub enum AuthConfigError {
     UnknownSensor(String),
     #[error("auth.keys.{id}: {source}")]
     Key { id: String, source: KeyError },
+    #[error("auth.tcp_tls_cert_path and auth.tcp_tls_key_path go together")]
+    TlsPaths,
 }
 
 /// Sensor keys by sensor index, and whether unsigned lines are accepted.
@@ -345,6 +351,8 @@ pub struct AuthConfig {
     pub allow_unauthenticated: bool,
     /// Indexed by [`SensorIndex`]; `None` for a sensor without a key.
     pub keys: Vec<Option<SensorKey>>,
+    /// (certificate chain, private key) PEM files for TLS on TCP ingest.
+    pub tcp_tls: Option<(std::path::PathBuf, std::path::PathBuf)>,
 }
 
 impl AuthConfig {
@@ -361,9 +369,15 @@ impl AuthConfig {
             })?;
             keys[sensor.get()] = Some(key);
         }
+        let tcp_tls = match (&raw.tcp_tls_cert_path, &raw.tcp_tls_key_path) {
+            (Some(cert), Some(key)) => Some((cert.clone(), key.clone())),
+            (None, None) => None,
+            _ => return Err(AuthConfigError::TlsPaths),
+        };
         Ok(Self {
             allow_unauthenticated: raw.allow_unauthenticated,
             keys,
+            tcp_tls,
         })
     }
 

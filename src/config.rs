@@ -1106,3 +1106,29 @@ lon = 8.01
         ));
     }
 }
+
+#[cfg(test)]
+mod shipped_hardening_tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_config_spells_out_every_limit_with_its_default() {
+        const SHIPPED: &str = include_str!("../config/beamfix.toml");
+        let table: toml::Table = toml::from_str(SHIPPED).expect("TOML");
+        for key in HARDENING_KEYS {
+            assert!(table.contains_key(key), "config/beamfix.toml lacks [{key}]");
+        }
+        let limits: crate::admission::RawLimits =
+            table["limits"].clone().try_into().expect("[limits]");
+        assert_eq!(
+            format!("{limits:?}"),
+            format!("{:?}", crate::admission::RawLimits::default())
+        );
+        let written = table["limits"].as_table().expect("table").len();
+        let fields = format!("{limits:?}").matches(": ").count();
+        assert_eq!(written, fields, "every [limits] key is written out");
+        let c = Config::from_toml(SHIPPED).expect("valid");
+        assert!(!c.auth.allow_unauthenticated);
+        assert!(c.api.read_is_open() && c.api.admin_tokens.is_empty());
+    }
+}

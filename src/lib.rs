@@ -10,6 +10,12 @@
 //!   in a local UTM-based plane frame, radar, grouping and solver settings).
 //! - [`geo`]: WGS84 <-> UTM, through `proj4rs`.
 //! - [`wire`]: NDJSON bytes -> [`model::Hit`]s.
+//! - [`auth`]: signed hit lines: the frame, HMAC-SHA256 tags, per-sensor replay
+//!   windows, `[auth]` (pure).
+//! - [`admission`]: token buckets, the capped source table, the rate-limited log
+//!   decision, the stale-timestamp check, `[limits]` (pure, time passed in).
+//! - [`api_access`]: API scopes (read, admin) by bearer token, CORS origins,
+//!   `[api]` (pure).
 //! - [`sweep`]: per-emitter grouping of hits into windows, online period estimate.
 //! - [`solver`]: the paper's method, weighted least squares, Cramér–Rao bound.
 //! - [`pipeline`]: grouping + solving as one state machine (hits in, fixes out).
@@ -25,8 +31,11 @@
 //! - [`sensor_status`]: per-sensor hit counts, rate, online/offline (pure).
 //! - [`engine`]: pipeline + tracker + sensor status (pure); one per shard of the
 //!   emitters, each owned by one engine thread.
-//! - [`ingest`]: UDP and TCP sockets around [`wire`], bounded queue to the engine.
-//! - [`publish`]: REST, WebSocket stream, GeoJSON, OpenAPI; DTOs at the edge.
+//! - [`ingest`]: UDP and TCP sockets around [`wire`], bounded queue to the engine;
+//!   `ingest::gate` runs every line through [`auth`] and [`admission`] before it
+//!   is queued; `ingest::tls` is the optional TLS of TCP ingest.
+//! - [`publish`]: REST, WebSocket stream, GeoJSON, OpenAPI; DTOs at the edge;
+//!   `publish::access` is the token middleware and the CORS layer.
 //! - [`metrics`]: every metric name, one registry, served on its own port.
 //! - [`app`]: binds, owns channels, runs the tasks, graceful shutdown.
 //! - [`feed`]: the simulator as a live sensor network (UDP/TCP sender).
@@ -35,7 +44,8 @@
 //! Invariant: only `ingest`, `publish`, `app`, `feed`, `loadtest` and `cli` (to
 //! start a runtime) use tokio; `tracker`, `sensor_status`, `engine`,
 //! `ingest::frame`, `publish::outbox` and `publish::subscription` are pure and take
-//! time as an argument (a test in `engine` checks it).
+//! time as an argument (a test in `engine` checks it), as are `auth`, `admission`
+//! and `api_access` (a test in `admission` checks them).
 //!
 //! # Architecture invariants
 //!
@@ -45,6 +55,8 @@
 //! - Degenerate geometry is a value ([`solver::SolveError`]), never NaN, infinity or
 //!   a panic.
 //! - Every rejected input has a reason with a fixed label, for counting.
+//! - A hit line is authenticated (tag and sequence number) before its JSON is
+//!   parsed; only lines whose tag is good move a sensor's replay window.
 //! - Units are in names: `_m`, `_s`, `_ns`, `_deg`, `_mps`.
 
 pub mod admission;

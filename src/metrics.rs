@@ -51,6 +51,7 @@ pub struct Metrics {
     pub emitters_evicted: IntCounter,
     /// HTTP requests refused by the API's access control, by reason.
     pub api_denied: IntCounterVec,
+    pub tcp_tls_handshake_failures: IntCounter,
 }
 
 /// Label values of [`Metrics::hits_rejected`] for rejections outside the core.
@@ -188,6 +189,10 @@ impl Metrics {
                 "api_requests_denied_total",
                 "HTTP API requests refused by access control, by reason.",
                 &["reason"]
+            )?),
+            tcp_tls_handshake_failures: reg!(IntCounter::new(
+                "tcp_tls_handshake_failures_total",
+                "TCP ingest connections closed for a failed or slow TLS handshake."
             )?),
             registry,
         };

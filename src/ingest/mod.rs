@@ -5,6 +5,7 @@
 pub mod frame;
 pub mod gate;
 pub mod tcp;
+pub mod tls;
 pub mod udp;
 
 use std::sync::Arc;

@@ -5,8 +5,9 @@
 
 use std::sync::Arc;
 
-use tokio::io::AsyncReadExt;
-use tokio::net::{TcpListener, TcpStream};
+use tokio::io::{AsyncRead, AsyncReadExt};
+use tokio::net::TcpListener;
+use tokio_rustls::TlsAcceptor;
 use tokio::sync::Semaphore;
 use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
@@ -21,7 +22,8 @@ use crate::wire::MAX_LINE_BYTES;
 /// Bytes read from a connection at a time.
 const READ_BYTES: usize = 16 * 1024;
 
-/// Accepts until `shutdown`; connections run on `tasks`.
+/// Accepts until `shutdown`; connections run on `tasks`. With `tls`, each
+/// connection must complete a TLS handshake first.
 pub async fn run(
     listener: TcpListener,
     gate: Arc<Gate>,
@@ -29,6 +31,7 @@ pub async fn run(
     metrics: Metrics,
     shutdown: CancellationToken,
     tasks: TaskTracker,
+    tls: Option<TlsAcceptor>,
 ) {
     let slots = Arc::new(Semaphore::new(gate.config().server.tcp_max_connections));
     loop {
@@ -50,16 +53,44 @@ pub async fn run(
             tracing::warn!(%peer, "TCP connection refused: connection limit reached");
             continue;
         };
-        let (gate, hits, metrics, shutdown) = (
+        let (gate, hits, metrics, shutdown, tls) = (
             gate.clone(),
             hits.clone(),
             metrics.clone(),
             shutdown.clone(),
+            tls.clone(),
         );
         tasks.spawn(async move {
             metrics.tcp_connections.inc();
             tracing::debug!(%peer, "TCP sensor connected");
-            let end = connection(stream, gate, hits, &metrics, shutdown).await;
+            let end = match tls {
+                None => connection(stream, gate, hits, &metrics, shutdown).await,
+                Some(acceptor) => {
+                    let handshake = tokio::select! {
+                        () = shutdown.cancelled() => None,
+                        r = tokio::time::timeout(
+                            super::tls::HANDSHAKE_TIMEOUT,
+                            acceptor.accept(stream),
+                        ) => Some(r),
+                    };
+                    match handshake {
+                        None => "shutdown",
+                        Some(Ok(Ok(tls_stream))) => {
+                            connection(tls_stream, gate, hits, &metrics, shutdown).await
+                        }
+                        Some(Ok(Err(e))) => {
+                            metrics.tcp_tls_handshake_failures.inc();
+                            tracing::warn!(%peer, error = %e, "TLS handshake failed");
+                            "tls handshake failed"
+                        }
+                        Some(Err(_)) => {
+                            metrics.tcp_tls_handshake_failures.inc();
+                            tracing::warn!(%peer, "TLS handshake timed out");
+                            "tls handshake timed out"
+                        }
+                    }
+                }
+            };
             metrics.tcp_connections.dec();
             tracing::debug!(%peer, end, "TCP sensor disconnected");
             drop(permit);
@@ -68,9 +99,9 @@ pub async fn run(
     tracing::debug!("TCP source stopped");
 }
 
-/// Serves one connection; returns why it ended.
-async fn connection(
-    mut stream: TcpStream,
+/// Serves one connection (plain or TLS); returns why it ended.
+async fn connection<S: AsyncRead + Unpin>(
+    mut stream: S,
     gate: Arc<Gate>,
     hits: HitSender,
     metrics: &Metrics,

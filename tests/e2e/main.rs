@@ -3,9 +3,11 @@
 
 mod helpers;
 
+mod access;
 mod bad_input;
 mod hostile;
 mod rest;
 mod shutdown;
+mod tls;
 mod traffic;
 mod websocket;
