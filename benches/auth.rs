@@ -22,7 +22,11 @@ fn bench(c: &mut Criterion) {
 
     let mut decoder = Decoder::new();
     c.bench_function("decode_plain_line", |b| {
-        b.iter(|| decoder.decode_line(black_box(payload), net).expect("decodes"))
+        b.iter(|| {
+            decoder
+                .decode_line(black_box(payload), net)
+                .expect("decodes")
+        })
     });
     c.bench_function("parse_frame", |b| {
         b.iter(|| auth::parse_frame(black_box(&line)).expect("frame"))
@@ -42,10 +46,8 @@ fn bench(c: &mut Criterion) {
     // window under its lock), on lines numbered in order.
     let mut raw = RawAuth::default();
     raw.keys.insert("R1".into(), KEY_HEX.into());
-    let authenticator = Authenticator::new(
-        AuthConfig::validate(&raw, net).expect("auth"),
-        net.len(),
-    );
+    let authenticator =
+        Authenticator::new(AuthConfig::validate(&raw, net).expect("auth"), net.len());
     let lines: Vec<Vec<u8>> = (1..=200_000_u64)
         .map(|s| {
             let mut l = Vec::new();

@@ -138,9 +138,9 @@ impl ApiConfig {
 /// prefix cannot be found by timing.
 fn contains(tokens: &[String], candidate: &str) -> bool {
     use subtle::ConstantTimeEq;
-    tokens
-        .iter()
-        .fold(false, |found, t| found | bool::from(t.as_bytes().ct_eq(candidate.as_bytes())))
+    tokens.iter().fold(false, |found, t| {
+        found | bool::from(t.as_bytes().ct_eq(candidate.as_bytes()))
+    })
 }
 
 /// The scope a route needs: health, readiness and the API description are open;
@@ -200,7 +200,10 @@ mod tests {
         let c = ApiConfig::default();
         assert_eq!(c.check(Scope::Read, None), Ok(()));
         assert_eq!(c.check(Scope::Admin, None), Err(Denied::Unauthorized));
-        assert_eq!(c.check(Scope::Admin, Some(ADMIN)), Err(Denied::Unauthorized));
+        assert_eq!(
+            c.check(Scope::Admin, Some(ADMIN)),
+            Err(Denied::Unauthorized)
+        );
     }
 
     #[test]
@@ -220,7 +223,9 @@ mod tests {
         };
         assert_eq!(
             ApiConfig::validate(&raw),
-            Err(ApiConfigError::WeakToken { key: "admin_tokens" })
+            Err(ApiConfigError::WeakToken {
+                key: "admin_tokens"
+            })
         );
         let raw = RawApi {
             cors_allowed_origins: vec!["https://x.org/path".into()],

@@ -317,7 +317,9 @@ fn warn_about_access(config: &Config) {
         );
     }
     if config.api.read_is_open() {
-        tracing::warn!("api.read_tokens is empty: reading the REST API and the stream needs no token");
+        tracing::warn!(
+            "api.read_tokens is empty: reading the REST API and the stream needs no token"
+        );
     }
     if config.api.admin_tokens.is_empty() {
         tracing::info!("api.admin_tokens is empty: POST /api/v1/hits is refused");

@@ -294,7 +294,11 @@ fn traffic(
     if args.unsigned {
         config.auth.allow_unauthenticated = true;
     } else {
-        crate::auth::fill_missing_keys(&mut config.auth, &config.network, &mut ChaCha8Rng::seed_from_u64(args.seed));
+        crate::auth::fill_missing_keys(
+            &mut config.auth,
+            &config.network,
+            &mut ChaCha8Rng::seed_from_u64(args.seed),
+        );
     }
     // One sender stands for every sensor, so the per-sensor and per-source rate
     // limits (sized for real sensors) are lifted well above the offered rate.

@@ -23,7 +23,10 @@ pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
 /// post-quantum key exchange) because the default, aws-lc-rs, needs cmake to
 /// build, which the CI machine does not have.
 #[allow(deprecated)]
-pub fn server_config(cert_path: &Path, key_path: &Path) -> anyhow::Result<Arc<rustls::ServerConfig>> {
+pub fn server_config(
+    cert_path: &Path,
+    key_path: &Path,
+) -> anyhow::Result<Arc<rustls::ServerConfig>> {
     let certs: Vec<CertificateDer<'static>> = CertificateDer::pem_file_iter(cert_path)
         .with_context(|| format!("read TLS certificate {}", cert_path.display()))?
         .collect::<Result<_, _>>()

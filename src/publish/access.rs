@@ -27,7 +27,11 @@ fn query_token(query: Option<&str>) -> Option<&str> {
 
 /// Refuses a request whose token does not grant its route's scope: 401 without
 /// a known token, 403 with a token of the read scope on an admin route.
-pub async fn require_scope(State(state): State<AppState>, request: Request, next: Next) -> Response {
+pub async fn require_scope(
+    State(state): State<AppState>,
+    request: Request,
+    next: Next,
+) -> Response {
     let api = &state.views.config().api;
     let path = request.uri().path();
     let needed = scope_of(request.method().as_str(), path);
@@ -66,7 +70,6 @@ pub async fn require_scope(State(state): State<AppState>, request: Request, next
 /// The CORS layer: only the configured origins, only the API's methods and the
 /// headers it reads. With no origins configured, browsers on other origins get
 /// no CORS grant (same-origin only).
-#[must_use]
 pub fn cors(api: &ApiConfig) -> CorsLayer {
     let origins: Vec<HeaderValue> = api
         .cors_allowed_origins

@@ -271,13 +271,24 @@ mod tests {
             }
             r.body(Body::empty()).expect("request")
         };
-        assert_eq!(call(state.clone(), get(None)).await.0, StatusCode::UNAUTHORIZED);
         assert_eq!(
-            call(state.clone(), get(Some("wrong-token-0123456789"))).await.0,
+            call(state.clone(), get(None)).await.0,
             StatusCode::UNAUTHORIZED
         );
-        assert_eq!(call(state.clone(), get(Some(READ_TOKEN))).await.0, StatusCode::OK);
-        assert_eq!(call(state.clone(), get(Some(ADMIN_TOKEN))).await.0, StatusCode::OK);
+        assert_eq!(
+            call(state.clone(), get(Some("wrong-token-0123456789")))
+                .await
+                .0,
+            StatusCode::UNAUTHORIZED
+        );
+        assert_eq!(
+            call(state.clone(), get(Some(READ_TOKEN))).await.0,
+            StatusCode::OK
+        );
+        assert_eq!(
+            call(state.clone(), get(Some(ADMIN_TOKEN))).await.0,
+            StatusCode::OK
+        );
         let id = &config.network.ids[0];
         let post = |token: &str| {
             Request::post("/api/v1/hits")
@@ -287,14 +298,30 @@ mod tests {
                 )))
                 .expect("request")
         };
-        assert_eq!(call(state.clone(), post(READ_TOKEN)).await.0, StatusCode::FORBIDDEN);
+        assert_eq!(
+            call(state.clone(), post(READ_TOKEN)).await.0,
+            StatusCode::FORBIDDEN
+        );
         assert!(rx.try_recv().is_err(), "a refused upload queues nothing");
-        let open = Request::get("/healthz").body(Body::empty()).expect("request");
+        let open = Request::get("/healthz")
+            .body(Body::empty())
+            .expect("request");
         let response = app(state.clone()).oneshot(open).await.expect("infallible");
         assert_eq!(response.status(), StatusCode::OK, "health needs no token");
-        let denied = state.metrics.api_denied.with_label_values(&["unauthorized"]).get();
+        let denied = state
+            .metrics
+            .api_denied
+            .with_label_values(&["unauthorized"])
+            .get();
         assert_eq!(denied, 2);
-        assert_eq!(state.metrics.api_denied.with_label_values(&["forbidden"]).get(), 1);
+        assert_eq!(
+            state
+                .metrics
+                .api_denied
+                .with_label_values(&["forbidden"])
+                .get(),
+            1
+        );
     }
 
     #[tokio::test]
@@ -313,7 +340,10 @@ mod tests {
             .await
             .expect("infallible");
         assert_eq!(
-            allowed.headers().get("access-control-allow-origin").map(|v| v.as_bytes()),
+            allowed
+                .headers()
+                .get("access-control-allow-origin")
+                .map(|v| v.as_bytes()),
             Some(b"https://vts.example.org".as_slice())
         );
         let other = app(state)

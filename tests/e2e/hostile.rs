@@ -106,7 +106,11 @@ async fn forged_replayed_and_unauthenticated_hits_are_never_accepted_and_signed_
         }
     })
     .await;
-    assert_eq!(app.processed(), sent.udp + sent.tcp, "signed hits are accepted");
+    assert_eq!(
+        app.processed(),
+        sent.udp + sent.tcp,
+        "signed hits are accepted"
+    );
     assert!(sent.tcp > 0 && sent.udp > 0);
     assert!(app.metrics.fixes.with_label_values(&["wls"]).get() > 0);
     assert_eq!(rejected_total(&app), 0, "{:?}", rejected_by_reason(&app));
@@ -171,10 +175,7 @@ async fn forged_replayed_and_unauthenticated_hits_are_never_accepted_and_signed_
         }
     }
     let (status, reply) = app
-        .post(
-            "/api/v1/hits",
-            String::from_utf8(http_body).expect("utf8"),
-        )
+        .post("/api/v1/hits", String::from_utf8(http_body).expect("utf8"))
         .await;
     assert_eq!(status, 400, "nothing in the upload is accepted: {reply}");
     assert_eq!(reply["accepted"], 0);
@@ -185,7 +186,11 @@ async fn forged_replayed_and_unauthenticated_hits_are_never_accepted_and_signed_
     .await;
     let by_reason = rejected_by_reason(&app);
     for (reason, n) in &expected {
-        assert_eq!(by_reason.get(*reason).copied(), Some(*n), "{reason}: {by_reason:?}");
+        assert_eq!(
+            by_reason.get(*reason).copied(),
+            Some(*n),
+            "{reason}: {by_reason:?}"
+        );
     }
     // Nothing bad reached the engine, and the good hits go on being accepted.
     assert_eq!(app.processed(), sent.udp + sent.tcp + 40);
@@ -303,16 +308,12 @@ fn malformed(kind: Kind, rng: &mut ChaCha8Rng, app: &TestApp, good: &Hit, seq: u
             signed(bodies[rng.random_range(0..bodies.len())].as_bytes())
         }
         Kind::NanRssi => signed(
-            format!(
-                r#"{{"sensor":"{sensor}","emitter":"{emitter}","t_ns":{t},"rssi_dbm":NaN}}"#
-            )
-            .as_bytes(),
+            format!(r#"{{"sensor":"{sensor}","emitter":"{emitter}","t_ns":{t},"rssi_dbm":NaN}}"#)
+                .as_bytes(),
         ),
         Kind::HugeNumber => signed(
-            format!(
-                r#"{{"sensor":"{sensor}","emitter":"{emitter}","t_ns":{t},"rssi_dbm":1e999}}"#
-            )
-            .as_bytes(),
+            format!(r#"{{"sensor":"{sensor}","emitter":"{emitter}","t_ns":{t},"rssi_dbm":1e999}}"#)
+                .as_bytes(),
         ),
         Kind::NotUtf8Payload => {
             let mut p = hit_json(sensor, &emitter, t, seq);
@@ -427,7 +428,10 @@ async fn a_corpus_of_malformed_inputs_leaves_the_daemon_up_and_every_rejection_i
         "too_late",
         "duplicate",
     ] {
-        assert!(by_reason.get(reason).copied().unwrap_or(0) > 0, "{reason}: {by_reason:?}");
+        assert!(
+            by_reason.get(reason).copied().unwrap_or(0) > 0,
+            "{reason}: {by_reason:?}"
+        );
     }
     // Up, ready, and serving the good vessels correctly.
     let (status, _) = app.get("/readyz").await;
@@ -463,8 +467,18 @@ async fn a_sensor_clock_jump_is_rejected_and_its_vessels_recover() {
         .collect();
     let n_jumped = jumped.iter().filter(|h| h.sensor == r1).count() as u64;
     let udp = UdpSocket::bind("127.0.0.1:0").await.expect("bind");
-    let ahead = || app.metrics.hits_rejected.with_label_values(&["udp", "ahead_of_clock"]).get();
-    let behind = || app.metrics.hits_rejected.with_label_values(&["udp", "behind_clock"]).get();
+    let ahead = || {
+        app.metrics
+            .hits_rejected
+            .with_label_values(&["udp", "ahead_of_clock"])
+            .get()
+    };
+    let behind = || {
+        app.metrics
+            .hits_rejected
+            .with_label_values(&["udp", "behind_clock"])
+            .get()
+    };
     let base = app.processed();
     let mut sent = 0;
     for chunk in jumped.chunks(32) {
@@ -563,7 +577,12 @@ async fn a_flooding_source_is_limited_before_decoding_and_others_are_served() {
         }
     }
     flood.send_to(&datagram, app.addrs.udp).await.expect("send");
-    let rejected = |reason: &str| app.metrics.hits_rejected.with_label_values(&["udp", reason]).get();
+    let rejected = |reason: &str| {
+        app.metrics
+            .hits_rejected
+            .with_label_values(&["udp", reason])
+            .get()
+    };
     wait_until("the flood to be counted", || async {
         rejected("source_rate") + rejected("unauthenticated") == 500
     })

@@ -19,7 +19,8 @@ async fn tcp_ingest_over_tls_accepts_signed_hits_and_refuses_plain_text() {
     let (cert_path, key_path) = (dir.join("cert.pem"), dir.join("key.pem"));
     std::fs::write(&cert_path, certified.cert.pem()).expect("write cert");
     std::fs::write(&key_path, certified.key_pair.serialize_pem()).expect("write key");
-    let app = spawn_app_with(|c| c.auth.tcp_tls = Some((cert_path.clone(), key_path.clone()))).await;
+    let app =
+        spawn_app_with(|c| c.auth.tcp_tls = Some((cert_path.clone(), key_path.clone()))).await;
 
     // A plain-text client: its bytes are not a TLS ClientHello.
     let traffic = rhine(30.0);
@@ -52,10 +53,7 @@ async fn tcp_ingest_over_tls_accepts_signed_hits_and_refuses_plain_text() {
     tls.flush().await.expect("flush");
     app.wait_processed(50).await;
     assert_eq!(
-        app.metrics
-            .hits_processed
-            .with_label_values(&["tcp"])
-            .get(),
+        app.metrics.hits_processed.with_label_values(&["tcp"]).get(),
         50
     );
     app.stop().await;
