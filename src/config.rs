@@ -30,6 +30,10 @@ pub const SCENARIO_KEYS: [&str; 2] = ["simulation", "vessels"];
 /// `[tracking]`). They are parsed on their own, so [`RawConfig`] keeps its shape.
 pub const DAEMON_KEYS: [&str; 2] = ["server", "tracking"];
 
+/// Top-level keys of the hardening settings (`[auth]`, `[limits]`, `[api]`),
+/// parsed on their own like [`DAEMON_KEYS`].
+pub const HARDENING_KEYS: [&str; 3] = ["auth", "limits", "api"];
+
 /// Prefix of the environment variables that override file keys:
 /// `BEAMFIX_SERVER__HTTP_ADDR=0.0.0.0:8080` sets `server.http_addr`.
 pub const ENV_PREFIX: &str = "BEAMFIX_";
@@ -61,6 +65,12 @@ pub enum ConfigError {
     Env { name: String, reason: &'static str },
     #[error("{key} must not be empty")]
     Empty { key: &'static str },
+    #[error(transparent)]
+    Auth(#[from] crate::auth::AuthConfigError),
+    #[error(transparent)]
+    Limits(#[from] crate::admission::LimitsError),
+    #[error(transparent)]
+    Api(#[from] crate::api_access::ApiConfigError),
 }
 
 // ---------------------------------------------------------------------------
@@ -482,6 +492,12 @@ pub struct Config {
     /// overrides, scenario tables removed), which a recording keeps so that replay
     /// needs no other file; empty for a config not made from TOML text.
     pub source_toml: Arc<str>,
+    /// Sensor keys and whether unsigned hits are accepted (`[auth]`).
+    pub auth: crate::auth::AuthConfig,
+    /// Rate limits and caps against hostile input (`[limits]`).
+    pub limits: crate::admission::LimitsConfig,
+    /// Who may use the HTTP API, and from which web origins (`[api]`).
+    pub api: crate::api_access::ApiConfig,
 }
 
 fn check_positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
@@ -527,7 +543,14 @@ impl Config {
         for key in SCENARIO_KEYS {
             table.remove(key);
         }
-        let source_toml: Arc<str> = toml::to_string(&table).unwrap_or_default().into();
+        // What a recording keeps for replay: everything but the secrets (sensor
+        // keys, API tokens), which replay does not need.
+        let source_toml: Arc<str> = {
+            let mut kept = table.clone();
+            kept.remove("auth");
+            kept.remove("api");
+            toml::to_string(&kept).unwrap_or_default().into()
+        };
         let raw_server: RawServer = match table.remove("server") {
             Some(v) => v.try_into()?,
             None => RawServer::default(),
@@ -545,6 +568,18 @@ impl Config {
             Some(v) => v.try_into()?,
             None => RawRecording::default(),
         };
+        let raw_auth: crate::auth::RawAuth = match table.remove("auth") {
+            Some(v) => v.try_into()?,
+            None => crate::auth::RawAuth::default(),
+        };
+        let raw_limits: crate::admission::RawLimits = match table.remove("limits") {
+            Some(v) => v.try_into()?,
+            None => crate::admission::RawLimits::default(),
+        };
+        let raw_api: crate::api_access::RawApi = match table.remove("api") {
+            Some(v) => v.try_into()?,
+            None => crate::api_access::RawApi::default(),
+        };
         let raw: RawConfig = toml::Value::Table(table).try_into()?;
         let mut config = Self::validate(raw)?;
         config.plan = plan;
@@ -553,6 +588,9 @@ impl Config {
         config.dashboard = DashboardConfig::validate(&raw_dashboard)?;
         config.recording = RecordingConfig::validate(&raw_recording)?;
         config.source_toml = source_toml;
+        config.auth = crate::auth::AuthConfig::validate(&raw_auth, &config.network)?;
+        config.limits = crate::admission::LimitsConfig::validate(&raw_limits)?;
+        config.api = crate::api_access::ApiConfig::validate(&raw_api)?;
         Ok(config)
     }
 
@@ -626,6 +664,9 @@ impl Config {
             plan: crate::plan::settings::PlanSettings::default(),
             recording: RecordingConfig::validate(&RawRecording::default())?,
             source_toml: Arc::from(""),
+            auth: crate::auth::AuthConfig::default(),
+            limits: crate::admission::LimitsConfig::default(),
+            api: crate::api_access::ApiConfig::default(),
         })
     }
 }
@@ -1262,5 +1303,31 @@ lon = 8.01
             Config::from_toml(&bad_sigma),
             Err(ConfigError::OutOfRange { .. })
         ));
+    }
+}
+
+#[cfg(test)]
+mod shipped_hardening_tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_config_spells_out_every_limit_with_its_default() {
+        const SHIPPED: &str = include_str!("../config/beamfix.toml");
+        let table: toml::Table = toml::from_str(SHIPPED).expect("TOML");
+        for key in HARDENING_KEYS {
+            assert!(table.contains_key(key), "config/beamfix.toml lacks [{key}]");
+        }
+        let limits: crate::admission::RawLimits =
+            table["limits"].clone().try_into().expect("[limits]");
+        assert_eq!(
+            format!("{limits:?}"),
+            format!("{:?}", crate::admission::RawLimits::default())
+        );
+        let written = table["limits"].as_table().expect("table").len();
+        let fields = format!("{limits:?}").matches(": ").count();
+        assert_eq!(written, fields, "every [limits] key is written out");
+        let c = Config::from_toml(SHIPPED).expect("valid");
+        assert!(!c.auth.allow_unauthenticated);
+        assert!(c.api.read_is_open() && c.api.admin_tokens.is_empty());
     }
 }

@@ -56,6 +56,13 @@ pub struct Metrics {
     pub recording_commit_seconds: Histogram,
     /// Rows deleted by retention (age or size).
     pub recording_pruned_rows: IntCounter,
+    /// UDP source addresses dropped from the rate table to respect its cap.
+    pub sources_evicted: IntCounter,
+    /// Emitters whose grouping state was evicted to respect `limits.max_emitters`.
+    pub emitters_evicted: IntCounter,
+    /// HTTP requests refused by the API's access control, by reason.
+    pub api_denied: IntCounterVec,
+    pub tcp_tls_handshake_failures: IntCounter,
 }
 
 /// Label values of [`Metrics::hits_rejected`] for rejections outside the core.
@@ -207,6 +214,23 @@ impl Metrics {
             recording_pruned_rows: reg!(IntCounter::new(
                 "recording_pruned_rows_total",
                 "Recorded rows deleted by retention (age or size)."
+            )?),
+            sources_evicted: reg!(IntCounter::new(
+                "ingest_sources_evicted_total",
+                "UDP source addresses dropped from the rate-limit table at its cap."
+            )?),
+            emitters_evicted: reg!(IntCounter::new(
+                "emitters_evicted_total",
+                "Emitters whose grouping state was evicted at limits.max_emitters."
+            )?),
+            api_denied: reg!(counter_vec(
+                "api_requests_denied_total",
+                "HTTP API requests refused by access control, by reason.",
+                &["reason"]
+            )?),
+            tcp_tls_handshake_failures: reg!(IntCounter::new(
+                "tcp_tls_handshake_failures_total",
+                "TCP ingest connections closed for a failed or slow TLS handshake."
             )?),
             registry,
         };

@@ -168,7 +168,8 @@ impl Pipeline {
         let utm_zone = Arc::from(config.network.frame.zone_label(centre_lat));
         let n_sensors = config.network.len();
         Self {
-            grouper: Grouper::new(config.grouping.clone(), config.radar.clone()),
+            grouper: Grouper::new(config.grouping.clone(), config.radar.clone())
+                .with_limits(crate::sweep::EmitterLimits::of(&config.limits)),
             method,
             config,
             memory: HashMap::new(),
@@ -198,6 +199,12 @@ impl Pipeline {
     #[must_use]
     pub fn emitters(&self) -> usize {
         self.grouper.emitters()
+    }
+
+    /// Emitters the grouping stage evicted to respect `limits.max_emitters`.
+    #[must_use]
+    pub fn evicted_emitters(&self) -> u64 {
+        self.grouper.evicted()
     }
 
     /// Forgets emitters silent since `now_ns - emitter_timeout`; returns how many.

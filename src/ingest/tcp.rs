@@ -5,32 +5,35 @@
 
 use std::sync::Arc;
 
-use tokio::io::AsyncReadExt;
-use tokio::net::{TcpListener, TcpStream};
+use tokio::io::{AsyncRead, AsyncReadExt};
+use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
 use tokio::time::Instant;
+use tokio_rustls::TlsAcceptor;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
 use super::frame::LineFramer;
-use super::{HitSender, LineDecoder, Transport};
-use crate::config::Config;
+use super::{Gate, HitSender, LineDecoder, Rejected, Transport};
+use crate::admission::TokenBucket;
 use crate::metrics::Metrics;
 use crate::wire::MAX_LINE_BYTES;
 
 /// Bytes read from a connection at a time.
 const READ_BYTES: usize = 16 * 1024;
 
-/// Accepts until `shutdown`; connections run on `tasks`.
+/// Accepts until `shutdown`; connections run on `tasks`. With `tls`, each
+/// connection must complete a TLS handshake first.
 pub async fn run(
     listener: TcpListener,
-    config: Arc<Config>,
+    gate: Arc<Gate>,
     hits: HitSender,
     metrics: Metrics,
     shutdown: CancellationToken,
     tasks: TaskTracker,
+    tls: Option<TlsAcceptor>,
 ) {
-    let slots = Arc::new(Semaphore::new(config.server.tcp_max_connections));
+    let slots = Arc::new(Semaphore::new(gate.config().server.tcp_max_connections));
     loop {
         let accepted = tokio::select! {
             biased;
@@ -50,16 +53,44 @@ pub async fn run(
             tracing::warn!(%peer, "TCP connection refused: connection limit reached");
             continue;
         };
-        let (config, hits, metrics, shutdown) = (
-            config.clone(),
+        let (gate, hits, metrics, shutdown, tls) = (
+            gate.clone(),
             hits.clone(),
             metrics.clone(),
             shutdown.clone(),
+            tls.clone(),
         );
         tasks.spawn(async move {
             metrics.tcp_connections.inc();
             tracing::debug!(%peer, "TCP sensor connected");
-            let end = connection(stream, config, hits, &metrics, shutdown).await;
+            let end = match tls {
+                None => connection(stream, gate, hits, &metrics, shutdown).await,
+                Some(acceptor) => {
+                    let handshake = tokio::select! {
+                        () = shutdown.cancelled() => None,
+                        r = tokio::time::timeout(
+                            super::tls::HANDSHAKE_TIMEOUT,
+                            acceptor.accept(stream),
+                        ) => Some(r),
+                    };
+                    match handshake {
+                        None => "shutdown",
+                        Some(Ok(Ok(tls_stream))) => {
+                            connection(tls_stream, gate, hits, &metrics, shutdown).await
+                        }
+                        Some(Ok(Err(e))) => {
+                            metrics.tcp_tls_handshake_failures.inc();
+                            tracing::warn!(%peer, error = %e, "TLS handshake failed");
+                            "tls handshake failed"
+                        }
+                        Some(Err(_)) => {
+                            metrics.tcp_tls_handshake_failures.inc();
+                            tracing::warn!(%peer, "TLS handshake timed out");
+                            "tls handshake timed out"
+                        }
+                    }
+                }
+            };
             metrics.tcp_connections.dec();
             tracing::debug!(%peer, end, "TCP sensor disconnected");
             drop(permit);
@@ -68,16 +99,23 @@ pub async fn run(
     tracing::debug!("TCP source stopped");
 }
 
-/// Serves one connection; returns why it ended.
-async fn connection(
-    mut stream: TcpStream,
-    config: Arc<Config>,
+/// Serves one connection (plain or TLS); returns why it ended.
+async fn connection<S: AsyncRead + Unpin>(
+    mut stream: S,
+    gate: Arc<Gate>,
     hits: HitSender,
     metrics: &Metrics,
     shutdown: CancellationToken,
 ) -> &'static str {
-    let idle = config.server.tcp_idle_timeout;
-    let mut decoder = LineDecoder::new(config, Transport::Tcp, metrics);
+    let idle = gate.config().server.tcp_idle_timeout;
+    let limits = &gate.config().limits;
+    // The connection is the source: its lines are limited before any decoding.
+    let mut source = TokenBucket::new(
+        limits.source_max_lines_per_s,
+        limits.source_burst_lines,
+        gate.now_ns(Instant::now()),
+    );
+    let mut decoder = LineDecoder::new(&gate, Transport::Tcp, metrics);
     let mut framer = LineFramer::new(MAX_LINE_BYTES);
     let mut buf = vec![0_u8; READ_BYTES];
     loop {
@@ -92,9 +130,14 @@ async fn connection(
             Ok(Ok(n)) => n,
         };
         let now = Instant::now();
+        let now_ns = gate.now_ns(now);
         if n == 0 {
             if let Some(line) = framer.finish() {
                 let decoded = match line {
+                    Ok(_) if !source.try_take(now_ns) => {
+                        decoder.reject_unread(&Rejected::SourceRate, now);
+                        None
+                    }
                     Ok(l) => decoder.decode(l, now).ok(),
                     Err(t) => {
                         decoder.too_long(t.len);
@@ -113,6 +156,10 @@ async fn connection(
         loop {
             let decoded = match framer.next_line() {
                 None => break,
+                Some(Ok(_)) if !source.try_take(now_ns) => {
+                    decoder.reject_unread(&Rejected::SourceRate, now);
+                    None
+                }
                 Some(Ok(line)) => decoder.decode(line, now).ok(),
                 Some(Err(t)) => {
                     decoder.too_long(t.len);

@@ -3,10 +3,13 @@
 
 mod helpers;
 
+mod access;
 mod bad_input;
 mod dashboard;
+mod hostile;
 mod recording;
 mod rest;
 mod shutdown;
+mod tls;
 mod traffic;
 mod websocket;
