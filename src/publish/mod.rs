@@ -389,7 +389,12 @@ mod tests {
     #[tokio::test]
     async fn the_plain_coverage_raster_covers_its_stated_extent_and_is_cached() {
         let (state, _held, config) = state();
-        let get = |uri: &str| Request::get(uri).body(Body::empty()).expect("request");
+        let get = |uri: &str| {
+            Request::get(uri)
+                .header("authorization", bearer(READ_TOKEN))
+                .body(Body::empty())
+                .expect("request")
+        };
         let response = app(state.clone())
             .oneshot(get("/api/v1/coverage.png?plain=true"))
             .await
@@ -465,6 +470,7 @@ mod tests {
         let (_tx2, rx2) = watch::channel(Arc::new(snap));
         state.snapshots = Snapshots::new(vec![rx2]);
         let request = Request::get("/api/v1/coverage.png")
+            .header("authorization", bearer(READ_TOKEN))
             .body(Body::empty())
             .expect("request");
         let (status, body) = call(state, request).await;

@@ -67,6 +67,15 @@ fn hit_json(sensor: &str, emitter: &str, t_ns: i64, seq: u64) -> Vec<u8> {
 
 /// Asserts that every vessel of `traffic` has a fix close to the truth.
 async fn every_vessel_is_fixed_near_the_truth(app: &TestApp, traffic: &Traffic) {
+    // REST serves the engines' snapshot, refreshed every snapshot interval, so
+    // the last hits handled may not be in it yet.
+    wait_until("the snapshot to hold three fixed vessels", || async {
+        let v = app.get_json("/api/v1/vessels").await;
+        v["vessels"]
+            .as_array()
+            .is_some_and(|a| a.len() >= 3 && a.iter().all(|x| x["fix"].is_object()))
+    })
+    .await;
     let v = app.get_json("/api/v1/vessels").await;
     let vessels = v["vessels"].as_array().expect("vessels");
     let emitters: Vec<&str> = vessels

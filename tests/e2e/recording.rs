@@ -80,6 +80,8 @@ fn spawn_binary(db: &std::path::Path) -> (KillOnDrop, std::net::SocketAddr) {
         .env("BEAMFIX_RECORDING__ENABLED", "true")
         .env("BEAMFIX_RECORDING__PATH", db)
         .env("BEAMFIX_RECORDING__COMMIT_INTERVAL_MS", "250")
+        // This test is about the recorder: plain lines, as in a demo.
+        .env("BEAMFIX_AUTH__ALLOW_UNAUTHENTICATED", "true")
         .env("BEAMFIX_LOG", "info")
         .stderr(Stdio::piped())
         .stdout(Stdio::null())
