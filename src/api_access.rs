@@ -143,12 +143,15 @@ fn contains(tokens: &[String], candidate: &str) -> bool {
     })
 }
 
-/// The scope a route needs: health, readiness and the API description are open;
-/// uploading hits is admin; everything else reads.
+/// The scope a route needs: health, readiness, the API description and the
+/// dashboard's page, script and style sheet (which hold no data: the page asks
+/// for a read token when the API needs one) are open; uploading hits is admin;
+/// everything else reads.
 #[must_use]
 pub fn scope_of(method: &str, path: &str) -> Scope {
     match (method, path) {
         (_, "/healthz" | "/readyz" | "/api/v1/openapi.json") => Scope::Open,
+        ("GET", "/" | "/dashboard/app.js" | "/dashboard/style.css") => Scope::Open,
         ("POST", "/api/v1/hits") => Scope::Admin,
         _ => Scope::Read,
     }
@@ -213,6 +216,10 @@ mod tests {
         assert_eq!(scope_of("POST", "/api/v1/hits"), Scope::Admin);
         assert_eq!(scope_of("GET", "/api/v1/vessels"), Scope::Read);
         assert_eq!(scope_of("GET", "/api/v1/stream"), Scope::Read);
+        assert_eq!(scope_of("GET", "/"), Scope::Open);
+        assert_eq!(scope_of("GET", "/dashboard/app.js"), Scope::Open);
+        assert_eq!(scope_of("GET", "/api/v1/overlay.json"), Scope::Read);
+        assert_eq!(scope_of("GET", "/api/v1/coverage.png"), Scope::Read);
     }
 
     #[test]

@@ -26,10 +26,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
 use crate::app::wall_clock_ns;
-use crate::config::Method;
+use crate::auth::Signer;
+use crate::config::{Method, EMBEDDED_DEFAULT};
 use crate::loadtest::{fleet, kernel_udp_drops, quantile, HITS_PER_VESSEL_S};
-use crate::records::HitRecord;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct SoakArgs {
@@ -66,10 +69,11 @@ struct Daemon {
     metrics: SocketAddr,
 }
 
-fn spawn_daemon(args: &SoakArgs) -> Result<Daemon> {
+fn spawn_daemon(args: &SoakArgs, config_path: &std::path::Path) -> Result<Daemon> {
     let exe = std::env::current_exe().context("find the beamfix binary")?;
     let mut cmd = Command::new(exe);
-    cmd.args(["--log-json", "serve"])
+    cmd.args(["--log-json", "serve", "--config"])
+        .arg(config_path)
         .args(["--udp", "127.0.0.1:0", "--tcp", "127.0.0.1:0"])
         .args(["--http", "127.0.0.1:0", "--metrics", "127.0.0.1:0"])
         .env(
@@ -202,6 +206,27 @@ impl Row {
     }
 }
 
+/// A config file for the soaked daemon: the embedded default with a random key
+/// (from `seed`) for every sensor, and the signer that uses the same keys.
+fn signed_config(net: &crate::config::Network, seed: u64) -> Result<(PathBuf, Signer)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut raw = crate::auth::RawAuth::default();
+    let mut toml_text = format!("{EMBEDDED_DEFAULT}\n[auth.keys]\n");
+    for id in &net.ids {
+        let bytes: [u8; 32] = rng.random();
+        let mut hex = Vec::new();
+        crate::auth::encode_hex(&bytes, &mut hex);
+        let hex = String::from_utf8(hex).context("hex key")?;
+        toml_text.push_str(&format!("{id:?} = \"{hex}\"\n"));
+        raw.keys.insert(id.to_string(), hex);
+    }
+    let auth = crate::auth::AuthConfig::validate(&raw, net)?;
+    let path = std::env::temp_dir().join(format!("beamfix-soak-{}.toml", std::process::id()));
+    std::fs::write(&path, toml_text).with_context(|| format!("write {}", path.display()))?;
+    let first_seq = u64::try_from(wall_clock_ns() / 1000).unwrap_or(0);
+    Ok((path, Signer::new(&auth, net, net, first_seq)))
+}
+
 /// `beamfix bench soak`.
 pub fn soak(args: &SoakArgs) -> Result<()> {
     anyhow::ensure!(
@@ -223,7 +248,10 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     let round_ns = last.t_ns - first.t_ns + (1e9 / args.rate as f64) as i64;
     let first_ns = first.t_ns;
     let offered_hz = hits.len() as f64 / args.cycle_s;
-    let daemon = spawn_daemon(args)?;
+    // The sensors sign their hits, as in service: a key per sensor, given to the
+    // daemon in a config file of its own (the embedded default plus the keys).
+    let (config_path, mut signer) = signed_config(&net, args.seed)?;
+    let daemon = spawn_daemon(args, &config_path)?;
     let pid = daemon.child.id();
     let machine = crate::loadtest::machine();
     let udp_port = daemon.udp.port();
@@ -259,7 +287,7 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                         ));
                     }
                     line.clear();
-                    serde_json::to_writer(&mut line, &HitRecord::new(&hit, &net))?;
+                    signer.encode(&hit, &net, &mut line)?;
                     line.push(b'\n');
                     socket.send_to(&line, target)?;
                     sent.fetch_add(1, Ordering::Relaxed);
@@ -395,6 +423,7 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         .status();
     let mut child = daemon.child;
     let status = child.wait().context("wait for the daemon")?;
+    let _ = std::fs::remove_file(&config_path);
     let missed = rt.block_on(client).unwrap_or(0);
     rt.shutdown_timeout(Duration::from_secs(1));
 

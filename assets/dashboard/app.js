@@ -66,6 +66,24 @@
 
   const url = (path) => new URL(path, document.baseURI);
 
+  // A read token, when the API needs one ([api] read_tokens): given once in the
+  // address's fragment (#token=...), which browsers never send to a server, and
+  // kept for this tab's session. REST calls send it as a bearer header, the
+  // stream as ?access_token= (a WebSocket handshake cannot carry headers).
+  const token = (() => {
+    const m = /(?:^#|&)token=([^&]+)/.exec(location.hash);
+    if (m) {
+      sessionStorage.setItem("beamfix-token", decodeURIComponent(m[1]));
+      history.replaceState(null, "", location.pathname + location.search);
+    }
+    return sessionStorage.getItem("beamfix-token");
+  })();
+  const api = (path, init = {}) => {
+    const headers = new Headers(init.headers || {});
+    if (token) headers.set("Authorization", "Bearer " + token);
+    return fetch(url(path), { ...init, headers });
+  };
+
   // ---------------------------------------------------------------- state
 
   function vesselFor(emitter) {
@@ -161,6 +179,7 @@
   let backoffMs = 1000;
   function connect() {
     const wsUrl = url("api/v1/stream");
+    if (token) wsUrl.searchParams.set("access_token", token);
     wsUrl.protocol = location.protocol === "https:" ? "wss:" : "ws:";
     setConnection("connecting");
     let socket;
@@ -194,13 +213,13 @@
 
   async function pollSensors() {
     try {
-      const r = await fetch(url("api/v1/sensors"), { cache: "no-store" });
+      const r = await api("api/v1/sensors", { cache: "no-store" });
       if (!r.ok) throw new Error("HTTP " + r.status);
       const body = await r.json();
       state.sensors = (body.sensors || []).filter((s) => Number.isFinite(s.easting_m))
         .map((s) => ({ id: s.id, e: s.easting_m, n: s.northing_m, online: s.online,
                        hits_total: s.hits_total, rate_hz: s.rate_hz,
-                       last_hit_age_s: s.last_hit_age_s }));
+                       last_hit_age_s: s.last_hit_age_s, health: s.health || "healthy" }));
       const zone = body.sensors && body.sensors[0] && body.sensors[0].utm_zone;
       if (zone && !state.zone) setZone(zone);
       state.sensorsError = null;
@@ -216,7 +235,7 @@
   async function loadOverlay() {
     const el = $("overlay-status");
     try {
-      const r = await fetch(url("api/v1/overlay.json"), { cache: "no-store" });
+      const r = await api("api/v1/overlay.json", { cache: "no-store" });
       if (!r.ok) throw new Error("HTTP " + r.status);
       const body = await r.json();
       state.overlay.features = body.features || [];
@@ -245,7 +264,7 @@
       state.dirty = true;
     };
     try {
-      const r = await fetch(url("api/v1/coverage.png?plain=true"), { cache: "no-store" });
+      const r = await api("api/v1/coverage.png?plain=true", { cache: "no-store" });
       if (r.status === 404 || r.status === 501) return fail("unavailable", "unavailable");
       if (!r.ok) return fail("error", "error (HTTP " + r.status + ")");
       const extent = (r.headers.get("X-Beamfix-Extent-Utm-M") || "").split(",").map(Number);
@@ -320,11 +339,14 @@
   const COLOURS = { ok: "#3ecf6e", bad: "#ff5b5b", unknown: "#9aa5b1", vessel: "#ffd24a",
                     stale: "#8a7a4a", track: "rgba(255,210,74,0.45)", ellipse: "#4aa8ff",
                     overlay: "#4f6f8c", overlayFill: "rgba(79,111,140,0.18)", text: "#d6e2ec",
-                    selected: "#ffffff" };
+                    selected: "#ffffff", excluded: "#ff9f1a" };
 
+  // Online and trusted green; offline red; never heard grey; online but left out
+  // of every fix by the integrity monitor (its residuals disagree) orange.
   function sensorColour(s) {
     if (s.hits_total === 0 && !s.online) return COLOURS.unknown;
-    return s.online ? COLOURS.ok : COLOURS.bad;
+    if (!s.online) return COLOURS.bad;
+    return s.health === "excluded" ? COLOURS.excluded : COLOURS.ok;
   }
 
   function vesselAgeS(v, now) {
@@ -624,8 +646,11 @@
 
   function renderSensorTable() {
     const rows = state.sensors.map((s) => {
-      const cls = sensorColour(s) === COLOURS.ok ? "ok" : sensorColour(s) === COLOURS.bad ? "bad" : "unknown";
-      const stateText = s.online ? "online" : s.hits_total === 0 ? "never heard" : "offline";
+      const colour = sensorColour(s);
+      const cls = colour === COLOURS.ok ? "ok" : colour === COLOURS.bad ? "bad"
+        : colour === COLOURS.excluded ? "excluded" : "unknown";
+      const stateText = !s.online ? (s.hits_total === 0 ? "never heard" : "offline")
+        : s.health === "excluded" ? "excluded" : "online";
       const last = s.last_hit_age_s === undefined || s.last_hit_age_s === null ? "–" : Math.round(s.last_hit_age_s) + " s ago";
       return "<tr><td>" + escapeHtml(s.id) + "</td><td class=\"" + cls + "\">" + stateText +
         "</td><td class=\"num\">" + (s.rate_hz || 0).toFixed(1) + "</td><td class=\"num\">" + last + "</td></tr>";
