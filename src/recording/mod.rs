@@ -28,7 +28,7 @@ use crate::model::{EmitterId, Hit};
 use crate::pipeline::{Output as PipelineOutput, Pipeline};
 use crate::records::{FixRecord, NoFixRecord};
 
-pub use store::{Reader, Store, SCHEMA_VERSION};
+pub use store::{Pruned, Reader, Store, SCHEMA_VERSION};
 
 /// Why recording, replay or export failed.
 #[derive(Debug, thiserror::Error)]
@@ -150,6 +150,11 @@ pub fn open(
 /// unbounded memory while it waits for its commit.
 const MAX_BATCH: usize = 32_768;
 
+/// Rows one retention pass deletes from each table, at most: a pass of this
+/// size takes tens of milliseconds, so the recorder drains its queue between
+/// passes; one pass per commit deletes faster than 20,000 hits/s arrive.
+const PRUNE_ROWS_PER_PASS: i64 = 20_000;
+
 /// The recorder thread: writes what the queue holds, committing at least every
 /// `commit_interval`, applies retention every `prune_interval`, and returns once
 /// every [`Recorder`] is gone and the queue is drained (the engines stopped).
@@ -165,6 +170,7 @@ pub fn run(
     let mut batch: Vec<Entry> = Vec::with_capacity(4096);
     let mut last_commit = Instant::now();
     let mut last_prune = Instant::now();
+    let mut prune_pending = false;
     let rows = |kind: &str| metrics.recording_rows.with_label_values(&[kind]);
     let (hit_rows, fix_rows, nofix_rows, expiry_rows) =
         (rows("hit"), rows("fix"), rows("nofix"), rows("expiry"));
@@ -226,14 +232,28 @@ pub fn run(
         if disconnected {
             break;
         }
-        if last_prune.elapsed() >= rec.prune_interval {
+        // Retention every prune interval, in bounded passes: while a pass leaves
+        // work, the next runs after the next commit instead of a whole interval
+        // later, so the queue is drained between passes.
+        if prune_pending || last_prune.elapsed() >= rec.prune_interval {
             last_prune = Instant::now();
             let max_age_ns = rec
                 .max_age
                 .map(|d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
-            match store.prune(wall_clock_ns(), max_age_ns, rec.max_size_bytes) {
-                Ok(n) => metrics.recording_pruned_rows.inc_by(n),
-                Err(e) => tracing::error!(error = %e, "recording: retention failed"),
+            match store.prune(
+                wall_clock_ns(),
+                max_age_ns,
+                rec.max_size_bytes,
+                PRUNE_ROWS_PER_PASS,
+            ) {
+                Ok(p) => {
+                    metrics.recording_pruned_rows.inc_by(p.rows);
+                    prune_pending = p.more;
+                }
+                Err(e) => {
+                    prune_pending = false;
+                    tracing::error!(error = %e, "recording: retention failed");
+                }
             }
         }
     }
@@ -620,8 +640,20 @@ mod tests {
         let mut store = Store::create(&path, &sc.config.source_toml, 1, 0).expect("open");
         let before = store.live_bytes().expect("size");
         let limit = before / 2;
-        let deleted = store.prune(0, None, Some(limit)).expect("prune");
+        // Bounded passes, run until retention says it is done.
+        let mut deleted = 0;
+        let mut passes = 0;
+        loop {
+            let p = store.prune(0, None, Some(limit), 50).expect("prune");
+            deleted += p.rows;
+            passes += 1;
+            if !p.more {
+                break;
+            }
+            assert!(passes < 10_000, "retention never finishes");
+        }
         assert!(deleted > 0);
+        assert!(passes > 1, "a pass deletes at most 51 rows a table");
         assert!(store.live_bytes().expect("size") <= limit);
         let reader = Reader::open(&path).expect("read");
         let left = reader.hit_times().expect("hits");
@@ -652,7 +684,29 @@ mod tests {
             })
             .collect();
         store.write(&entries, &config.network).expect("write");
-        assert_eq!(store.prune(10_000, Some(5_500), None).expect("prune"), 5);
+        // Two rows a pass: three passes (2 + 2 + 1), the last one done.
+        let pass = |store: &mut Store| store.prune(10_000, Some(5_500), None, 1).expect("prune");
+        assert_eq!(
+            pass(&mut store),
+            Pruned {
+                rows: 2,
+                more: true
+            }
+        );
+        assert_eq!(
+            pass(&mut store),
+            Pruned {
+                rows: 2,
+                more: true
+            }
+        );
+        assert_eq!(
+            pass(&mut store),
+            Pruned {
+                rows: 1,
+                more: false
+            }
+        );
         let left = Reader::open(&path)
             .expect("read")
             .hit_times()

@@ -240,52 +240,74 @@ impl Store {
         Ok(u64::try_from((pages - free).max(0) * size).unwrap_or(0))
     }
 
-    /// Applies retention: deletes rows recorded before `now_wall_ns - max_age_ns`,
-    /// then, while the live data exceeds `max_size_bytes`, the oldest tenth of the
-    /// rows; returns the rows deleted.
+    /// Applies one bounded pass of retention: deletes rows recorded before
+    /// `now_wall_ns - max_age_ns` and, while the live data exceeds
+    /// `max_size_bytes`, the oldest rows, at most `max_rows` (plus one) from each
+    /// table. Retention runs on the recorder thread between batches, so a pass
+    /// must stay short or the recorder's queue fills meanwhile: the caller runs
+    /// passes until [`Pruned::more`] is false.
     pub fn prune(
         &mut self,
         now_wall_ns: i64,
         max_age_ns: Option<i64>,
         max_size_bytes: Option<u64>,
-    ) -> Result<u64, RecordingError> {
-        let mut deleted = 0_u64;
+        max_rows: i64,
+    ) -> Result<Pruned, RecordingError> {
+        const TABLES: [&str; 3] = ["hits", "outputs", "expiries"];
+        let mut pruned = Pruned::default();
         if let Some(age) = max_age_ns {
             let cut = now_wall_ns.saturating_sub(age);
-            for table in ["hits", "outputs", "expiries"] {
-                deleted += self.conn.execute(
-                    &format!("DELETE FROM {table} WHERE recorded_wall_ns < ?1"),
-                    [cut],
+            for table in TABLES {
+                // The id range keeps the pass to the primary key (rows are
+                // appended in the order they are recorded).
+                pruned.rows += self.conn.execute(
+                    &format!(
+                        "DELETE FROM {table} WHERE recorded_wall_ns < ?1 \
+                         AND id <= (SELECT min(id) FROM {table}) + ?2"
+                    ),
+                    rusqlite::params![cut, max_rows],
                 )? as u64;
+                let oldest: Option<i64> = self
+                    .conn
+                    .query_row(
+                        &format!("SELECT recorded_wall_ns FROM {table} ORDER BY id LIMIT 1"),
+                        [],
+                        |r| r.get(0),
+                    )
+                    .optional()?;
+                pruned.more |= oldest.is_some_and(|w| w < cut);
             }
         }
         if let Some(limit) = max_size_bytes {
-            // At most 32 passes, each deleting the oldest tenth of every table.
-            for _ in 0..32 {
-                if self.live_bytes()? <= limit {
-                    break;
-                }
+            if self.live_bytes()? > limit {
                 let mut removed = 0_u64;
-                for table in ["hits", "outputs", "expiries"] {
+                for table in TABLES {
                     removed += self.conn.execute(
                         &format!(
-                            "DELETE FROM {table} WHERE id <= (SELECT min(id) + (max(id) - min(id)) / 10 FROM {table})"
+                            "DELETE FROM {table} WHERE id <= (SELECT min(id) FROM {table}) + ?1"
                         ),
-                        [],
+                        [max_rows],
                     )? as u64;
                 }
+                pruned.rows += removed;
                 self.conn.execute_batch("PRAGMA incremental_vacuum;")?;
-                deleted += removed;
-                if removed == 0 {
-                    break;
-                }
+                pruned.more |= removed > 0 && self.live_bytes()? > limit;
             }
         }
-        if deleted > 0 {
+        if pruned.rows > 0 {
             self.conn.execute_batch("PRAGMA incremental_vacuum;")?;
         }
-        Ok(deleted)
+        Ok(pruned)
     }
+}
+
+/// What one retention pass did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Pruned {
+    /// Rows deleted.
+    pub rows: u64,
+    /// Whether retention is not done yet (run another pass soon).
+    pub more: bool,
 }
 
 fn as_i64(v: u64) -> i64 {
