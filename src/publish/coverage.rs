@@ -161,7 +161,9 @@ async fn rendered(state: &AppState, kind: Kind) -> Result<Arc<Rendered>, ApiErro
     let online: Vec<usize> = snap
         .sensors
         .iter()
-        .filter(|s| s.online)
+        // Online and trusted: a sensor the integrity monitor excludes gives no
+        // fixes, so it gives no coverage either.
+        .filter(|s| s.online && s.health.state != crate::integrity::HealthState::Excluded)
         .map(|s| s.sensor.get())
         .collect();
     let cache = state.views.coverage();

@@ -224,10 +224,12 @@ pub fn run(
             Err(RecvTimeoutError::Timeout) => false,
             Err(RecvTimeoutError::Disconnected) => true,
         };
+        let mut committed = false;
         if disconnected || batch.len() >= MAX_BATCH || last_commit.elapsed() >= rec.commit_interval
         {
             flush(&mut store, &mut batch);
             last_commit = Instant::now();
+            committed = true;
         }
         if disconnected {
             break;
@@ -235,7 +237,7 @@ pub fn run(
         // Retention every prune interval, in bounded passes: while a pass leaves
         // work, the next runs after the next commit instead of a whole interval
         // later, so the queue is drained between passes.
-        if prune_pending || last_prune.elapsed() >= rec.prune_interval {
+        if (prune_pending && committed) || last_prune.elapsed() >= rec.prune_interval {
             last_prune = Instant::now();
             let max_age_ns = rec
                 .max_age

@@ -290,12 +290,14 @@ impl Store {
                     )? as u64;
                 }
                 pruned.rows += removed;
-                self.conn.execute_batch("PRAGMA incremental_vacuum;")?;
-                pruned.more |= removed > 0 && self.live_bytes()? > limit;
             }
         }
         if pruned.rows > 0 {
+            // Gives the freed pages back, so that live_bytes below sees them go.
             self.conn.execute_batch("PRAGMA incremental_vacuum;")?;
+        }
+        if let Some(limit) = max_size_bytes {
+            pruned.more |= pruned.rows > 0 && self.live_bytes()? > limit;
         }
         Ok(pruned)
     }

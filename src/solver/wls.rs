@@ -468,7 +468,7 @@ fn fit(
         // Gauss–Newton's predicted decrease of the cost (chi-square units).
         let predicted_decrease = delta.dot(&rhs);
         if lambda == 0.0 && predicted_decrease.abs() < COST_TOLERANCE {
-            // The step moves the fit by a hundredth of a sigma: take it without
+            // The step moves the fit by under COST_TOLERANCE: take it without
             // another pass (the normal matrix is the same to that order).
             theta = candidate;
             cost = (cost - predicted_decrease).max(0.0);
