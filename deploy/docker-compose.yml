@@ -6,10 +6,12 @@
 # Then: the operator page at http://127.0.0.1:8080/, Prometheus at
 # http://127.0.0.1:9090/alerts, Grafana at http://127.0.0.1:3000/ (admin/admin
 # on first login). Sensors send hits to UDP 4700 / TCP 4701 of this host; to try
-# it without sensors, feed it from the simulator:
+# it without sensors, feed it from the simulator, which signs with the keys of
+# the config you mount ([auth.keys]; a hit from a sensor without a key is
+# rejected, docs/protocol.md):
 #   cargo run --release -- simulate --scenario config/scenarios/rhine.toml \
-#       --send udp://127.0.0.1:4700 --speed 1
-# Every port is published on loopback only; the API has no authentication.
+#       --send udp://127.0.0.1:4700 --speed 1 --keys-from my-beamfix.toml
+# Every port is published on loopback only; API tokens are set in [api].
 name: beamfix
 
 services:

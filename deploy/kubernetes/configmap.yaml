@@ -30,6 +30,11 @@ data:
     [dashboard]
     # overlay_geojson_path = "/etc/beamfix/fairway.geojson"
 
+    # Every hit must be signed with its sensor's key (docs/protocol.md). Keys are
+    # secrets: keep this file in a Secret instead of a ConfigMap once it holds
+    # them, as [auth.keys] R1 = "<64 hex digits>", one per sensor. Until then the
+    # daemon rejects every hit (and names the sensors without a key at start).
+
     [[sensors]]
     id = "R1"
     lat = 49.21350

@@ -21,7 +21,8 @@ spec:
 ---
 # Hit ingest for the shore sensors, which are outside the cluster: UDP and TCP
 # on one load-balancer address (mixed protocols need Kubernetes 1.26 or later).
-# The ingest has no authentication: restrict the sources to the sensors' network.
+# Sensors sign their hits (HMAC-SHA256, [auth.keys]); restrict the sources to the
+# sensors' network all the same.
 apiVersion: v1
 kind: Service
 metadata:
