@@ -222,7 +222,19 @@ fn signed_config(net: &crate::config::Network, seed: u64) -> Result<(PathBuf, Si
     }
     let auth = crate::auth::AuthConfig::validate(&raw, net)?;
     let path = std::env::temp_dir().join(format!("beamfix-soak-{}.toml", std::process::id()));
-    std::fs::write(&path, toml_text).with_context(|| format!("write {}", path.display()))?;
+    // The file holds the keys: readable by this user only.
+    let mut file = {
+        use std::os::unix::fs::OpenOptionsExt;
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .mode(0o600)
+            .open(&path)
+            .with_context(|| format!("create {}", path.display()))?
+    };
+    file.write_all(toml_text.as_bytes())
+        .with_context(|| format!("write {}", path.display()))?;
     let first_seq = u64::try_from(wall_clock_ns() / 1000).unwrap_or(0);
     Ok((path, Signer::new(&auth, net, net, first_seq)))
 }
