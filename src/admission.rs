@@ -378,22 +378,6 @@ mod tests {
     }
 
     #[test]
-    fn the_hardening_core_uses_no_runtime_and_reads_no_clock() {
-        let sources = [
-            ("admission.rs", include_str!("admission.rs")),
-            ("auth.rs", include_str!("auth.rs")),
-            ("api_access.rs", include_str!("api_access.rs")),
-        ];
-        let marker = ["#[cfg", "(test)]"].concat();
-        for (name, text) in sources {
-            let code = text.split(marker.as_str()).next().unwrap_or(text);
-            for banned in ["tokio", "Instant::now", "SystemTime", "std::net", "std::fs"] {
-                assert!(!code.contains(banned), "{name} uses {banned}");
-            }
-        }
-    }
-
-    #[test]
     fn default_limits_are_valid_and_bad_ones_are_named() {
         let d = LimitsConfig::default();
         assert_eq!(d.max_clock_behind_ns, 3600 * S);

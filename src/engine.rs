@@ -509,6 +509,9 @@ mod tests {
             ("tracker.rs", include_str!("tracker.rs")),
             ("sensor_status.rs", include_str!("sensor_status.rs")),
             ("integrity.rs", include_str!("integrity.rs")),
+            ("admission.rs", include_str!("admission.rs")),
+            ("auth.rs", include_str!("auth.rs")),
+            ("api_access.rs", include_str!("api_access.rs")),
             ("ingest/frame.rs", include_str!("ingest/frame.rs")),
             ("publish/outbox.rs", include_str!("publish/outbox.rs")),
             (

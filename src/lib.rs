@@ -57,8 +57,8 @@
 //! Invariant: only `ingest`, `publish`, `app`, `feed`, `loadtest`, `soak` and
 //! `cli` (to start a runtime) use tokio; `tracker`, `sensor_status`, `engine`,
 //! `ingest::frame`, `publish::outbox` and `publish::subscription` are pure and take
-//! time as an argument (a test in `engine` checks it), as are `auth`, `admission`
-//! and `api_access` (a test in `admission` checks them).
+//! time as an argument, as are `integrity`, `auth`, `admission` and `api_access`
+//! (one test in `engine` checks them all).
 //!
 //! # Architecture invariants
 //!
