@@ -81,16 +81,12 @@ proptest! {
     }
 }
 
-#[test]
-fn a_vessel_on_the_line_of_collinear_sensors_is_reported_degenerate() {
-    let sensors: Vec<Vector2<f64>> = (0..4)
-        .map(|i| Vector2::new(300.0 * f64::from(i), 0.0))
-        .collect();
-    let v = Vector2::new(1500.0, 0.0);
-    let obs = window_obs(&sensors, v, 2.4, 2, 0.3);
+/// Both methods give a typed degenerate result, with finite figures, for the
+/// window of `obs` whose last `newest` hits are the newest rotation.
+fn both_methods_report_degenerate(obs: &[Observation], newest: usize) {
     let w = Window {
-        obs: &obs,
-        sweep_start: obs.len() - 4,
+        obs,
+        sweep_start: obs.len() - newest,
         period_s: 2.4,
         period_known: false,
         hint: None,
@@ -110,6 +106,16 @@ fn a_vessel_on_the_line_of_collinear_sensors_is_reported_degenerate() {
 }
 
 #[test]
+fn a_vessel_on_the_line_of_collinear_sensors_is_reported_degenerate() {
+    let sensors: Vec<Vector2<f64>> = (0..4)
+        .map(|i| Vector2::new(300.0 * f64::from(i), 0.0))
+        .collect();
+    let v = Vector2::new(1500.0, 0.0);
+    let obs = window_obs(&sensors, v, 2.4, 2, 0.3);
+    both_methods_report_degenerate(&obs, 4);
+}
+
+#[test]
 fn a_vessel_on_the_danger_circle_of_three_sensors_is_reported_degenerate() {
     // Three sensors on a circle of radius 500 m; the vessel on the same circle.
     let on_circle = |deg: f64| {
@@ -121,27 +127,7 @@ fn a_vessel_on_the_danger_circle_of_three_sensors_is_reported_degenerate() {
     let sensors = vec![on_circle(0.0), on_circle(100.0), on_circle(220.0)];
     let v = on_circle(300.0);
     let obs = window_obs(&sensors, v, 2.4, 2, 0.1);
-    let w = Window {
-        obs: &obs,
-        sweep_start: obs.len() - 3,
-        period_s: 2.4,
-        period_known: false,
-        hint: None,
-        antenna_rate: None,
-        want_antenna_sample: false,
-    };
-    for result in [
-        wls::solve(&w, &solver_config()),
-        paper::solve(&w, &solver_config()),
-    ] {
-        assert!(
-            matches!(
-                result,
-                Err(SolveError::DegenerateGeometry { .. } | SolveError::DrmsOverLimit { .. })
-            ),
-            "{result:?}"
-        );
-    }
+    both_methods_report_degenerate(&obs, 3);
     assert!(
         crlb_for_geometry(&sensors, &[1e-4; 3], v, 2.4, 2, false).is_none_or(|c| c.trace() > 1e6)
     );
