@@ -678,6 +678,18 @@ fn ms_to_ns(ms: u64) -> i64 {
 // ---------------------------------------------------------------------------
 // The daemon around the core: `[server]` and `[tracking]`, both optional.
 
+/// The engine count `server.engine_shards = 0` stands for: one per core but one,
+/// at least one. Engines are CPU-bound; the core left over runs the sockets, the
+/// WebSocket clients and the recorder, which otherwise preempt an engine holding
+/// hits. (On the 2-core benchmark machine, one engine halves the p99 latency at
+/// 20,000 hits/s against two: docs/performance.md.)
+#[must_use]
+pub fn auto_engine_shards() -> usize {
+    std::thread::available_parallelism()
+        .map_or(1, |n| n.get().saturating_sub(1))
+        .clamp(1, 64)
+}
+
 /// `[server]` as written. Every key has a default, so a core config (or scenario)
 /// file without the table serves as is, on loopback.
 #[derive(Debug, Clone, Deserialize)]
@@ -713,7 +725,7 @@ impl Default for RawServer {
             http_addr: loopback(8080),
             metrics_addr: loopback(9100),
             hit_queue_capacity: 65_536,
-            engine_shards: 2,
+            engine_shards: 0,
             udp_recv_buffer_bytes: 4 << 20,
             tcp_max_connections: 256,
             tcp_idle_timeout_s: 300.0,
@@ -767,8 +779,9 @@ pub struct ServerConfig {
     pub metrics_addr: std::net::SocketAddr,
     /// Hits waiting for the engine tasks, at most (shared equally among them).
     pub hit_queue_capacity: usize,
-    /// Engine tasks; emitters are divided among them by a hash of their id, and
-    /// each task alone owns its emitters' pipeline and tracks.
+    /// Engine tasks (at least one; a configured 0 is resolved by
+    /// [`auto_engine_shards`]); emitters are divided among them by a hash of
+    /// their id, and each task alone owns its emitters' pipeline and tracks.
     pub engine_shards: usize,
     /// Requested kernel receive buffer of the UDP socket (the kernel may cap it).
     pub udp_recv_buffer_bytes: usize,
@@ -829,11 +842,12 @@ impl ServerConfig {
             metrics_addr: raw.metrics_addr,
             hit_queue_capacity: at_least_one("server.hit_queue_capacity", raw.hit_queue_capacity)?,
             engine_shards: match raw.engine_shards {
+                0 => auto_engine_shards(),
                 1..=64 => raw.engine_shards,
                 n => {
                     return Err(ConfigError::OutOfRange {
                         key: "server.engine_shards",
-                        requirement: "between 1 and 64",
+                        requirement: "0 (one per core but one) or between 1 and 64",
                         value: n as f64,
                     })
                 }

@@ -37,13 +37,25 @@ pub struct FleetArgs {
     /// Seed of the fleet and its simulation.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Engine tasks (`server.engine_shards`).
-    #[arg(long, default_value_t = 2)]
+    /// Engine tasks (`server.engine_shards`; 0, the default, is one per core but
+    /// one).
+    #[arg(long, default_value_t = 0)]
     pub shards: usize,
     /// Send plain hit lines (auth.allow_unauthenticated) instead of lines signed
     /// with per-sensor keys, to measure what authentication costs.
     #[arg(long)]
     pub unsigned: bool,
+}
+
+impl FleetArgs {
+    /// `--shards` resolved: 0 is [`crate::config::auto_engine_shards`].
+    #[must_use]
+    pub fn engine_shards(&self) -> usize {
+        match self.shards {
+            0 => crate::config::auto_engine_shards(),
+            n => n,
+        }
+    }
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -289,8 +301,8 @@ fn traffic(
     crate::feed::shift_for_replay(&mut hits, wall_clock_ns() + 500_000_000, speed);
     let mut config = scenario.config.clone();
     config.solver.method = args.method;
-    anyhow::ensure!((1..=64).contains(&args.shards), "--shards must be 1 to 64");
-    config.server.engine_shards = args.shards;
+    anyhow::ensure!(args.shards <= 64, "--shards must be 0 (auto) or 1 to 64");
+    config.server.engine_shards = args.engine_shards();
     if args.unsigned {
         config.auth.allow_unauthenticated = true;
     } else {
@@ -423,7 +435,7 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
             "fleet: {} vessels, method {}, {} engine shard(s), data speed x{speed:.1}",
             args.fleet.vessels,
             args.fleet.method.as_str(),
-            args.fleet.shards
+            args.fleet.engine_shards()
         );
         println!(
             "offered: {n_hits} hits in {} datagrams over {:.2} s = {:.0} hits/s",
@@ -546,7 +558,7 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
             "fleet: {} vessels, method {}, {} engine shard(s), data speed x{speed:.1}",
             args.fleet.vessels,
             args.fleet.method.as_str(),
-            args.fleet.shards
+            args.fleet.engine_shards()
         );
         println!(
             "offered: {n_hits} hits in {} datagrams over {:.2} s = {:.0} hits/s over UDP; one WebSocket client",

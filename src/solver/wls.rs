@@ -761,16 +761,32 @@ fn fit_with_integrity(
     excluded: &mut Vec<usize>,
     screen: bool,
     start: Option<&PhasedPass>,
-) -> Result<Fit, SolveError> {
+) -> Result<Fit, Failed> {
     let obs = window.obs;
     if screen {
-        screen_gross_outliers(obs, &theta0, model, excluded)?;
+        screen_gross_outliers(obs, &theta0, model, excluded).map_err(Failed::before_fit)?;
     }
-    let screened = excluded.len();
     // A static fit carries the score test for a velocity at no extra pass.
     let score_for =
         (model.motion == FitMotion::Static).then(|| model.with_motion(FitMotion::ConstantVelocity));
-    let mut current = fit(obs, excluded, theta0, model, score_for, start)?;
+    let first = fit(obs, excluded, theta0, model, score_for, start).map_err(Failed::before_fit)?;
+    let minimum = position_of(&first.theta);
+    exclude_until_consistent(obs, first, model, score_for, cfg, excluded).map_err(|error| Failed {
+        error,
+        minimum: Some(minimum),
+    })
+}
+
+/// The integrity loop of [`fit_with_integrity`] from its first fit `current`.
+fn exclude_until_consistent(
+    obs: &[Observation],
+    mut current: Fit,
+    model: Model,
+    score_for: Option<Model>,
+    cfg: &SolverConfig,
+    excluded: &mut Vec<usize>,
+) -> Result<Fit, SolveError> {
+    let screened = excluded.len();
     loop {
         let m = obs.len() - excluded.len() + model.pseudo_observations();
         let n = model.unknowns();
@@ -893,6 +909,39 @@ fn significant(fit: &Fit, first: usize, count: usize, threshold: f64) -> bool {
         .is_none_or(|inv| (v.transpose() * inv * v)[(0, 0)] > threshold)
 }
 
+/// Why an [`Attempt`] failed, and where its first fit had converged when the
+/// integrity test then rejected it.
+#[derive(Debug, Clone)]
+struct Failed {
+    error: SolveError,
+    minimum: Option<Vector2<f64>>,
+}
+
+impl Failed {
+    fn before_fit(error: SolveError) -> Self {
+        Self {
+            error,
+            minimum: None,
+        }
+    }
+
+    /// Whether the residuals were consistent after the exclusion and only too
+    /// few hits were left to trust them: another start cannot add hits.
+    fn short_of_redundancy(&self) -> bool {
+        matches!(self.error, SolveError::IntegrityFailure { chi2, threshold, .. } if chi2 <= threshold)
+    }
+}
+
+/// A failed fit that converged closer than this (metres) to the previous fix's
+/// prediction is in the vessel's basin: restarts from the trios cannot mend it.
+const SAME_BASIN_M: f64 = 5.0;
+/// Two minima closer than this (metres) are the same one.
+const SAME_MINIMUM_M: f64 = 1e-3;
+
+fn position_of(theta: &Vec6) -> Vector2<f64> {
+    Vector2::new(theta[IX], theta[IY])
+}
+
 /// A fit together with the model it used and the hits it left out.
 #[derive(Debug, Clone)]
 struct Attempt {
@@ -910,7 +959,7 @@ impl Attempt {
         cfg: &SolverConfig,
         excluded: Vec<usize>,
         screen: bool,
-    ) -> Result<Self, SolveError> {
+    ) -> Result<Self, Failed> {
         Self::run_from(window, theta, model, cfg, excluded, screen, None)
     }
 
@@ -923,7 +972,7 @@ impl Attempt {
         mut excluded: Vec<usize>,
         screen: bool,
         start: Option<&PhasedPass>,
-    ) -> Result<Self, SolveError> {
+    ) -> Result<Self, Failed> {
         let fit = fit_with_integrity(window, theta, model, cfg, &mut excluded, screen, start)?;
         Ok(Self {
             fit,
@@ -1006,22 +1055,51 @@ fn first_fit(
         model = model.with_motion(FitMotion::ConstantVelocity);
         result = Attempt::run(window, theta0, model, cfg, Vec::new(), screen);
     }
-    if result.is_err() && !clean_start && !start.from_hint {
+    let basin_to_blame = |f: &Failed| {
+        let near_hint = f
+            .minimum
+            .zip(window.hint)
+            .is_some_and(|(m, h)| (m - h.position_m).norm() < SAME_BASIN_M);
+        !near_hint && !f.short_of_redundancy()
+    };
+    if result.as_ref().err().is_some_and(basin_to_blame) && !clean_start && !start.from_hint {
         // A trio start may have been in the wrong basin. (From a clean start the
         // failure is the data's, and restarts cannot mend it; nor from the
-        // previous fix, whose basin is the vessel's: its start is not clean
-        // because of the window's hits, a manoeuvre or a spurious one, and the
-        // trios of the same hits are no better. On the daemon's benchmark fleet
-        // 5 of 21,000 such restarts gave a fix.) The start's own trio is not
-        // tried again with the model it already failed with.
+        // previous fix, whose basin is the vessel's, nor when the fit converged
+        // next to it from a trio: its start is not clean because of the window's
+        // hits, a manoeuvre or a spurious one, and the trios of the same hits are
+        // no better. On the daemon's benchmark fleet 5 of 21,000 such restarts
+        // gave a fix. Nor when the exclusion left consistent residuals and only
+        // too few hits: no start adds hits.) The start's own trio is not tried
+        // again with the model it already failed with. A restart that converges
+        // to a minimum already found and rejected ends the restarts: two starts
+        // agreeing on the minimum put the blame on the window's hits.
         let tried = (first_motion == model.motion).then_some(theta0);
+        let mut rejected: Vec<Vector2<f64>> = result
+            .as_ref()
+            .err()
+            .and_then(|f| f.minimum)
+            .into_iter()
+            .collect();
         for theta in restart_candidates(window, period_s)
             .into_iter()
             .filter(|t| Some(*t) != tried)
         {
-            if let Ok(a) = Attempt::run(window, theta, model, cfg, Vec::new(), true) {
-                result = Ok(a);
-                break;
+            match Attempt::run(window, theta, model, cfg, Vec::new(), true) {
+                Ok(a) => {
+                    result = Ok(a);
+                    break;
+                }
+                Err(f) => {
+                    let Some(minimum) = f.minimum else { continue };
+                    if rejected
+                        .iter()
+                        .any(|m| (m - minimum).norm() < SAME_MINIMUM_M)
+                    {
+                        break;
+                    }
+                    rejected.push(minimum);
+                }
             }
         }
     }
@@ -1053,7 +1131,7 @@ fn first_fit(
             }
         }
     }
-    result
+    result.map_err(|f| f.error)
 }
 
 /// After the first fit: a moving vessel gets a rate of turn (pinned by the
