@@ -558,6 +558,7 @@ fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) ->
 /// rotation) whose phase-matched residual cost over all hits is smallest.
 fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
     let obs = window.obs;
+    let good_start = GOOD_START_CHI2_PER_HIT * obs.len() as f64;
     let mut best: Option<Start> = None;
     // The pass of a candidate that lost, reused for the next one.
     let mut spare: Option<PhasedPass> = None;
@@ -590,10 +591,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
     {
         consider(&mut best, position_m, velocity_mps, turn_rate_rad_s, true);
         // A hint whose residuals are a few sigma is start enough.
-        if best
-            .as_ref()
-            .is_some_and(|b| b.cost <= GOOD_START_CHI2_PER_HIT * obs.len() as f64)
-        {
+        if best.as_ref().is_some_and(|b| b.cost <= good_start) {
             return best;
         }
     }
@@ -601,7 +599,8 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
     let n = sweep.len();
     if n >= 3 {
         // Trios spread evenly through the rotation see the vessel from the widest
-        // angles; two of them are tried, more only when both fail.
+        // angles; a second is tried when the first's residuals are not a few
+        // sigma, more only when both fail.
         let third = n / 3;
         let mut tried = 0;
         for start in 0..n {
@@ -609,7 +608,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
             if let Some((v, _)) = paper::trio_fix(&sweep[i], &sweep[j], &sweep[k], period_s) {
                 consider(&mut best, v, Vector2::zeros(), 0.0, false);
                 tried += 1;
-                if tried == 2 {
+                if tried == 2 || best.as_ref().is_some_and(|b| b.cost <= good_start) {
                     break;
                 }
             }
@@ -893,6 +892,57 @@ fn velocity_score(obs: &[Observation], excluded: &[usize], fit: &Fit, cv: Model)
     fit.score.unwrap_or_else(|| {
         let (_, normal, rhs) = evaluate(obs, excluded, &fit.theta, cv);
         Cholesky::new(normal).map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
+    })
+}
+
+/// The static fit of a window from its constant-velocity fit `moving`, without
+/// a refit, when that velocity is not significant: the static estimate is the
+/// straight-line one conditioned on a zero velocity, `theta_a - S_av S_vv^-1 v`,
+/// with covariance `S_aa - S_av S_vv^-1 S_va` and cost `chi2 + v' S_vv^-1 v` (`S`
+/// the straight-line covariance, `v` its velocity). That is exact for a linear
+/// model; here the step is under three sigma (the velocity failed its
+/// significance test) and the hit model is nearly linear over it, so it differs
+/// from the refit by a small fraction of a sigma (tested). `None` when the
+/// refit should decide instead: hits were excluded, or the static residuals
+/// fail the integrity test.
+fn held_still(moving: &Attempt, still: Model, hits: usize, cfg: &SolverConfig) -> Option<Attempt> {
+    if !moving.excluded.is_empty() {
+        return None;
+    }
+    let fit = &moving.fit;
+    let s_vv = fit.cov.fixed_view::<2, 2>(IVX, IVX).into_owned();
+    let s_vv_inv = s_vv.try_inverse()?;
+    let v = Vector2::new(fit.theta[IVX], fit.theta[IVY]);
+    let w = s_vv_inv * v;
+    // Cross-covariance of every parameter with the velocity, and the gain.
+    let s_av = fit.cov.fixed_view::<NP, 2>(0, IVX).into_owned();
+    let gain = s_av * s_vv_inv;
+    let mut theta = fit.theta - s_av * w;
+    let mut cov = fit.cov - gain * s_av.transpose();
+    theta[IVX] = 0.0;
+    theta[IVY] = 0.0;
+    theta[ITN] = wrap_near_zero(theta[ITN], theta[IP]);
+    for i in [IVX, IVY] {
+        for j in 0..NP {
+            cov[(i, j)] = 0.0;
+            cov[(j, i)] = 0.0;
+        }
+    }
+    let chi2 = fit.chi2 + v.dot(&w);
+    let dof = (hits + still.pseudo_observations()).checked_sub(still.unknowns())?;
+    let threshold = cfg
+        .integrity_thresholds
+        .threshold(u32::try_from(dof).unwrap_or(u32::MAX));
+    (dof > 0 && chi2 <= threshold && theta.iter().all(|x| x.is_finite())).then(|| Attempt {
+        fit: Fit {
+            theta,
+            cov,
+            chi2,
+            iterations: fit.iterations,
+            score: None,
+        },
+        model: still,
+        excluded: Vec::new(),
     })
 }
 
@@ -1184,15 +1234,13 @@ fn refine_motion(
                 }
             } else if cfg.motion == MotionModel::Auto && !moving {
                 // A velocity the data do not need only adds variance: hold still.
-                let mut theta = best.fit.theta;
-                theta[IVX] = 0.0;
-                theta[IVY] = 0.0;
-                if let Some(a) = best.refit(
-                    window,
-                    theta,
-                    best.model.with_motion(FitMotion::Static),
-                    cfg,
-                ) {
+                let still = best.model.with_motion(FitMotion::Static);
+                if let Some(a) = held_still(&best, still, obs.len(), cfg).or_else(|| {
+                    let mut theta = best.fit.theta;
+                    theta[IVX] = 0.0;
+                    theta[IVY] = 0.0;
+                    best.refit(window, theta, still, cfg)
+                }) {
                     best = a;
                 }
             }
@@ -1405,4 +1453,70 @@ pub fn crlb_for_geometry(
         rate_prior: None,
     };
     crlb(&obs, position_m, Vector2::zeros(), period_s, model)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::evaluate;
+    use crate::sim::track::Track;
+
+    #[test]
+    fn static_fit_conditioned_on_a_straight_line_fit_matches_a_refit() {
+        for position in [(60.0, -40.0), (-150.0, 300.0), (120.0, 650.0)] {
+            let track = Track::fixed(Vector2::new(position.0, position.1), 0.4);
+            let (config, obs, fix) = evaluate::steady_window(track);
+            let window = Window {
+                obs: &obs,
+                sweep_start: obs.len() - config.network.len(),
+                period_s: fix.solution.period_s,
+                period_known: false,
+                hint: None,
+                antenna_rate: None,
+                want_antenna_sample: false,
+            };
+            let cfg = &config.solver;
+            let cv = Model {
+                motion: FitMotion::ConstantVelocity,
+                period_known: false,
+                rate_prior: None,
+            };
+            let mut theta0 = start_theta(
+                fix.solution.position_m + Vector2::new(0.5, -0.3),
+                Vector2::zeros(),
+                fix.solution.period_s,
+            );
+            theta0[ITN] = phase_for(&obs, &theta0);
+            let moving = Attempt::run(&window, theta0, cv, cfg, Vec::new(), false).expect("fit");
+            assert!(!significant(
+                &moving.fit,
+                IVX,
+                2,
+                VELOCITY_SIGNIFICANCE_CHI2
+            ));
+            let still = cv.with_motion(FitMotion::Static);
+            let conditioned = held_still(&moving, still, obs.len(), cfg).expect("conditioned");
+            let mut theta = moving.fit.theta;
+            theta[IVX] = 0.0;
+            theta[IVY] = 0.0;
+            let refit = moving.refit(&window, theta, still, cfg).expect("refit");
+            let (a, b) = (&conditioned.fit, &refit.fit);
+            let sigma_m = b.cov[(IX, IX)].min(b.cov[(IY, IY)]).sqrt();
+            let moved_m = position_of(&a.theta) - position_of(&b.theta);
+            assert!(
+                moved_m.norm() < 1e-3 * sigma_m,
+                "{moved_m} against sigma {sigma_m}"
+            );
+            let pa = a.cov.fixed_view::<2, 2>(IX, IX).into_owned();
+            let pb = b.cov.fixed_view::<2, 2>(IX, IX).into_owned();
+            assert!((pa - pb).norm() < 1e-3 * pb.norm(), "{pa} against {pb}");
+            assert!(
+                (a.chi2 - b.chi2).abs() < 1e-3,
+                "{} against {}",
+                a.chi2,
+                b.chi2
+            );
+            assert_eq!(conditioned.model, refit.model);
+        }
+    }
 }
