@@ -747,9 +747,14 @@ impl EngineDriver {
             .emitters_evicted
             .inc_by(evicted.saturating_sub(self.evicted_reported));
         self.evicted_reported = evicted;
+        if !gone.is_empty() {
+            // One line a tick, however many expired (a fleet leaving at once
+            // would otherwise log thousands of lines in a burst).
+            tracing::info!(count = gone.len(), first = %gone[0], "tracks expired");
+        }
         for emitter in &gone {
             self.metrics.tracks_expired.inc();
-            tracing::info!(emitter = %emitter, "track expired");
+            tracing::debug!(emitter = %emitter, "track expired");
             if self.events.receiver_count() > 0 {
                 self.send(
                     EventKind::Expired,

@@ -678,15 +678,14 @@ fn ms_to_ns(ms: u64) -> i64 {
 // ---------------------------------------------------------------------------
 // The daemon around the core: `[server]` and `[tracking]`, both optional.
 
-/// The engine count `server.engine_shards = 0` stands for: one per core but one,
-/// at least one. Engines are CPU-bound; the core left over runs the sockets, the
-/// WebSocket clients and the recorder, which otherwise preempt an engine holding
-/// hits. (On the 2-core benchmark machine, one engine halves the p99 latency at
-/// 20,000 hits/s against two: docs/performance.md.)
+/// The engine count `server.engine_shards = 0` (the default) stands for: one per
+/// core. (On the 2-core benchmark machine one engine gives the lower latency at
+/// 20,000 hits/s from 2,000 vessels, but cannot keep up with the soak's 8,334
+/// vessels and recording: docs/performance.md.)
 #[must_use]
 pub fn auto_engine_shards() -> usize {
     std::thread::available_parallelism()
-        .map_or(1, |n| n.get().saturating_sub(1))
+        .map_or(1, std::num::NonZeroUsize::get)
         .clamp(1, 64)
 }
 
@@ -847,7 +846,7 @@ impl ServerConfig {
                 n => {
                     return Err(ConfigError::OutOfRange {
                         key: "server.engine_shards",
-                        requirement: "0 (one per core but one) or between 1 and 64",
+                        requirement: "0 (one per core) or between 1 and 64",
                         value: n as f64,
                     })
                 }
@@ -1110,6 +1109,24 @@ mod recording_config_tests {
         assert_eq!(c.recording.path, std::path::Path::new("/tmp/x.sqlite"));
         assert_eq!(c.recording.max_age, None);
         assert_eq!(c.recording.commit_interval.as_millis(), 250);
+    }
+
+    #[test]
+    fn engine_shards_zero_is_one_per_core_and_a_count_stands() {
+        let with = |n: &str| {
+            Config::from_toml_with_env(
+                EMBEDDED_DEFAULT,
+                [("BEAMFIX_SERVER__ENGINE_SHARDS".to_owned(), n.to_owned())],
+            )
+        };
+        let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+        assert_eq!(
+            with("0").expect("valid").server.engine_shards,
+            cores.min(64)
+        );
+        assert_eq!(with("3").expect("valid").server.engine_shards, 3);
+        let err = with("65").expect_err("out of range");
+        assert!(err.to_string().contains("engine_shards"), "{err}");
     }
 
     #[test]

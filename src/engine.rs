@@ -7,7 +7,7 @@
 //! nothing here locks. Process time (`now_ns`) is an argument; data time is the
 //! hits' own.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::sync::Arc;
 
 use crate::config::Config;
@@ -284,7 +284,9 @@ impl Engine {
         let mut gone = self.tracker.expire(now_ns);
         let limit = self.config.tracking.expire_after_ns;
         let tracker = &self.tracker;
-        let expired_tracks = &gone;
+        // A set: a whole fleet can expire in one tick (the soak's rounds do), and
+        // a list searched once per vessel made that quadratic.
+        let expired_tracks: HashSet<&EmitterId> = gone.iter().collect();
         let mut trackless = Vec::new();
         self.vessels.retain(|emitter, v| {
             // A vessel whose track expired goes with it (its tombstone is sent);

@@ -37,8 +37,7 @@ pub struct FleetArgs {
     /// Seed of the fleet and its simulation.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Engine tasks (`server.engine_shards`; 0, the default, is one per core but
-    /// one).
+    /// Engine tasks (`server.engine_shards`; 0, the default, is one per core).
     #[arg(long, default_value_t = 0)]
     pub shards: usize,
     /// Send plain hit lines (auth.allow_unauthenticated) instead of lines signed
