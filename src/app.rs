@@ -752,8 +752,8 @@ impl EngineDriver {
             // would otherwise log thousands of lines in a burst).
             tracing::info!(count = gone.len(), first = %gone[0], "tracks expired");
         }
+        self.metrics.tracks_expired.inc_by(gone.len() as u64);
         for emitter in &gone {
-            self.metrics.tracks_expired.inc();
             tracing::debug!(emitter = %emitter, "track expired");
             if self.events.receiver_count() > 0 {
                 self.send(

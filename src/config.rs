@@ -1112,24 +1112,6 @@ mod recording_config_tests {
     }
 
     #[test]
-    fn engine_shards_zero_is_one_per_core_and_a_count_stands() {
-        let with = |n: &str| {
-            Config::from_toml_with_env(
-                EMBEDDED_DEFAULT,
-                [("BEAMFIX_SERVER__ENGINE_SHARDS".to_owned(), n.to_owned())],
-            )
-        };
-        let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
-        assert_eq!(
-            with("0").expect("valid").server.engine_shards,
-            cores.min(64)
-        );
-        assert_eq!(with("3").expect("valid").server.engine_shards, 3);
-        let err = with("65").expect_err("out of range");
-        assert!(err.to_string().contains("engine_shards"), "{err}");
-    }
-
-    #[test]
     fn a_commit_interval_over_a_second_is_rejected() {
         let text = format!("{EMBEDDED_DEFAULT}\n[recording]\ncommit_interval_ms = 2000\n");
         let err = Config::from_toml(&text).expect_err("invalid");
@@ -1266,6 +1248,24 @@ mod shipped_config_tests {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn engine_shards_zero_is_one_per_core_and_a_count_stands() {
+        let with = |n: &str| {
+            Config::from_toml_with_env(
+                EMBEDDED_DEFAULT,
+                [("BEAMFIX_SERVER__ENGINE_SHARDS".to_owned(), n.to_owned())],
+            )
+        };
+        let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+        assert_eq!(
+            with("0").expect("valid").server.engine_shards,
+            cores.min(64)
+        );
+        assert_eq!(with("3").expect("valid").server.engine_shards, 3);
+        let err = with("65").expect_err("out of range");
+        assert!(err.to_string().contains("engine_shards"), "{err}");
+    }
 
     const MINIMAL: &str = r#"
 [radar]

@@ -554,8 +554,10 @@ fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) ->
     ])
 }
 
-/// The starting point: the candidate (hint, or a closed-form trio of the newest
-/// rotation) whose phase-matched residual cost over all hits is smallest.
+/// The starting point: the hint when its phase-matched residual cost over all
+/// hits is a few sigma a hit; otherwise the cheapest of the hint and the
+/// closed-form fixes of up to two trios of the newest rotation, the second
+/// tried only when the first is not a few sigma either.
 fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
     let obs = window.obs;
     let good_start = GOOD_START_CHI2_PER_HIT * obs.len() as f64;
@@ -768,11 +770,13 @@ fn fit_with_integrity(
     // A static fit carries the score test for a velocity at no extra pass.
     let score_for =
         (model.motion == FitMotion::Static).then(|| model.with_motion(FitMotion::ConstantVelocity));
+    let screened = !excluded.is_empty();
     let first = fit(obs, excluded, theta0, model, score_for, start).map_err(Failed::before_fit)?;
-    let minimum = position_of(&first.theta);
+    let converged_at_m = position_of(&first.theta);
     exclude_until_consistent(obs, first, model, score_for, cfg, excluded).map_err(|error| Failed {
         error,
-        minimum: Some(minimum),
+        converged_at_m: Some(converged_at_m),
+        screened,
     })
 }
 
@@ -900,8 +904,8 @@ fn velocity_score(obs: &[Observation], excluded: &[usize], fit: &Fit, cv: Model)
 /// straight-line one conditioned on a zero velocity, `theta_a - S_av S_vv^-1 v`,
 /// with covariance `S_aa - S_av S_vv^-1 S_va` and cost `chi2 + v' S_vv^-1 v` (`S`
 /// the straight-line covariance, `v` its velocity). That is exact for a linear
-/// model; here the step is under three sigma (the velocity failed its
-/// significance test) and the hit model is nearly linear over it, so it differs
+/// model; here the step is about three sigma at most (the velocity failed its
+/// significance test, chi-square(2) at 1 %) and the hit model is nearly linear over it, so it differs
 /// from the refit by a small fraction of a sigma (tested). `None` when the
 /// refit should decide instead: hits were excluded, or the static residuals
 /// fail the integrity test.
@@ -913,11 +917,11 @@ fn held_still(moving: &Attempt, still: Model, hits: usize, cfg: &SolverConfig) -
     let s_vv = fit.cov.fixed_view::<2, 2>(IVX, IVX).into_owned();
     let s_vv_inv = s_vv.try_inverse()?;
     let v = Vector2::new(fit.theta[IVX], fit.theta[IVY]);
-    let w = s_vv_inv * v;
+    let pull = s_vv_inv * v;
     // Cross-covariance of every parameter with the velocity, and the gain.
     let s_av = fit.cov.fixed_view::<NP, 2>(0, IVX).into_owned();
     let gain = s_av * s_vv_inv;
-    let mut theta = fit.theta - s_av * w;
+    let mut theta = fit.theta - s_av * pull;
     let mut cov = fit.cov - gain * s_av.transpose();
     theta[IVX] = 0.0;
     theta[IVY] = 0.0;
@@ -928,7 +932,7 @@ fn held_still(moving: &Attempt, still: Model, hits: usize, cfg: &SolverConfig) -
             cov[(j, i)] = 0.0;
         }
     }
-    let chi2 = fit.chi2 + v.dot(&w);
+    let chi2 = fit.chi2 + v.dot(&pull);
     let dof = (hits + still.pseudo_observations()).checked_sub(still.unknowns())?;
     let threshold = cfg
         .integrity_thresholds
@@ -938,6 +942,7 @@ fn held_still(moving: &Attempt, still: Model, hits: usize, cfg: &SolverConfig) -
             theta,
             cov,
             chi2,
+            // The straight-line fit's: the static one took none of its own.
             iterations: fit.iterations,
             score: None,
         },
@@ -959,19 +964,22 @@ fn significant(fit: &Fit, first: usize, count: usize, threshold: f64) -> bool {
         .is_none_or(|inv| (v.transpose() * inv * v)[(0, 0)] > threshold)
 }
 
-/// Why an [`Attempt`] failed, and where its first fit had converged when the
-/// integrity test then rejected it.
+/// Why an [`Attempt`] failed, where its first fit had converged when the
+/// integrity test then rejected it, and whether the gross-outlier screen at the
+/// start had removed hits (then the outcome depends on the start).
 #[derive(Debug, Clone)]
 struct Failed {
     error: SolveError,
-    minimum: Option<Vector2<f64>>,
+    converged_at_m: Option<Vector2<f64>>,
+    screened: bool,
 }
 
 impl Failed {
     fn before_fit(error: SolveError) -> Self {
         Self {
             error,
-            minimum: None,
+            converged_at_m: None,
+            screened: false,
         }
     }
 
@@ -1076,8 +1084,9 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
 }
 
 /// The first fit that stands, trying in turn: the chosen model from the start;
-/// for a failed quick turn fit, the straight-line model; from a start that was
-/// not clean, the best trio restarts; for a failed straight-line fit with the
+/// for a failed quick turn fit, the straight-line model; from a trio start that
+/// was not clean, the best trio restarts (unless the failure shows that no start
+/// can help); for a failed straight-line fit with the
 /// antenna rate known, the turn model; and in `auto` mode, motion when a static
 /// fit fails or its score test finds a velocity.
 fn first_fit(
@@ -1105,30 +1114,34 @@ fn first_fit(
         model = model.with_motion(FitMotion::ConstantVelocity);
         result = Attempt::run(window, theta0, model, cfg, Vec::new(), screen);
     }
-    let basin_to_blame = |f: &Failed| {
+    // Whether another start might do better. Not when the fit converged next
+    // to the previous fix's prediction (the vessel's basin), nor when only
+    // too few hits were left after a consistent exclusion (no start adds hits);
+    // unless the screen at this start removed hits, which another start may keep.
+    let start_to_blame = |f: &Failed| {
         let near_hint = f
-            .minimum
+            .converged_at_m
             .zip(window.hint)
             .is_some_and(|(m, h)| (m - h.position_m).norm() < SAME_BASIN_M);
-        !near_hint && !f.short_of_redundancy()
+        f.screened || (!near_hint && !f.short_of_redundancy())
     };
-    if result.as_ref().err().is_some_and(basin_to_blame) && !clean_start && !start.from_hint {
+    if result.as_ref().err().is_some_and(start_to_blame) && !clean_start && !start.from_hint {
         // A trio start may have been in the wrong basin. (From a clean start the
         // failure is the data's, and restarts cannot mend it; nor from the
-        // previous fix, whose basin is the vessel's, nor when the fit converged
-        // next to it from a trio: its start is not clean because of the window's
-        // hits, a manoeuvre or a spurious one, and the trios of the same hits are
-        // no better. On the daemon's benchmark fleet 5 of 21,000 such restarts
-        // gave a fix. Nor when the exclusion left consistent residuals and only
-        // too few hits: no start adds hits.) The start's own trio is not tried
-        // again with the model it already failed with. A restart that converges
-        // to a minimum already found and rejected ends the restarts: two starts
+        // previous fix, whose basin is the vessel's: its start is not clean
+        // because of the window's hits, a manoeuvre or a spurious one, and the
+        // trios of the same hits are no better; on the daemon's benchmark fleet 5
+        // of 21,000 such restarts gave a fix.) The start itself is not tried
+        // again: `model` has already run from it (directly, or as the fallback
+        // of a turn fit). A restart that screened no hits and converged to a
+        // minimum already found and rejected ends the restarts: two starts
         // agreeing on the minimum put the blame on the window's hits.
-        let tried = (first_motion == model.motion).then_some(theta0);
+        let tried = Some(theta0);
         let mut rejected: Vec<Vector2<f64>> = result
             .as_ref()
             .err()
-            .and_then(|f| f.minimum)
+            .filter(|f| !f.screened)
+            .and_then(|f| f.converged_at_m)
             .into_iter()
             .collect();
         for theta in restart_candidates(window, period_s)
@@ -1141,14 +1154,13 @@ fn first_fit(
                     break;
                 }
                 Err(f) => {
-                    let Some(minimum) = f.minimum else { continue };
-                    if rejected
-                        .iter()
-                        .any(|m| (m - minimum).norm() < SAME_MINIMUM_M)
-                    {
+                    let Some(at_m) = f.converged_at_m.filter(|_| !f.screened) else {
+                        continue;
+                    };
+                    if rejected.iter().any(|m| (m - at_m).norm() < SAME_MINIMUM_M) {
                         break;
                     }
-                    rejected.push(minimum);
+                    rejected.push(at_m);
                 }
             }
         }
