@@ -62,6 +62,8 @@ pub struct Gate {
     sensor_rates: Vec<Mutex<TokenBucket>>,
     /// One log limiter per transport.
     logs: [Mutex<LogLimiter>; 3],
+    /// The limiter of TCP connection-level warnings (limit reached, TLS).
+    connection_log: Mutex<LogLimiter>,
     epoch: Instant,
 }
 
@@ -92,6 +94,7 @@ impl Gate {
                 })
                 .collect(),
             logs: [log(), log(), log()],
+            connection_log: log(),
             epoch: Instant::now(),
             config,
         }
@@ -122,6 +125,16 @@ impl Gate {
         })
     }
 
+    /// Whether a TCP connection-level warning (connection limit reached, TLS
+    /// handshake failed) may be logged now, at most `limits.reject_log_per_s`
+    /// a second: `Some(suppressed since the last one)`, or `None`.
+    pub fn allow_connection_log(&self, now_ns: i64) -> Option<u64> {
+        self.connection_log
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .allow(now_ns)
+    }
+
     /// Logs a rejection, at most `limits.reject_log_per_s` lines a second per
     /// transport; each line says how many were suppressed before it.
     pub fn log_rejection(&self, transport: Transport, error: &Rejected, now_ns: i64) {
@@ -142,5 +155,23 @@ impl Gate {
                 "hit rejected: {error}"
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const S: i64 = 1_000_000_000;
+
+    #[test]
+    fn connection_warnings_are_rate_limited_and_count_what_they_suppressed() {
+        let gate = Gate::new(Arc::new(Config::embedded_default().expect("config")));
+        let allowed = (0..25)
+            .filter(|_| gate.allow_connection_log(0).is_some())
+            .count();
+        assert_eq!(allowed, LOG_BURST as usize);
+        // One line a second by default: the next one says 15 were suppressed.
+        assert_eq!(gate.allow_connection_log(2 * S), Some(15));
     }
 }

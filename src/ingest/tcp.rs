@@ -50,7 +50,9 @@ pub async fn run(
         };
         let Ok(permit) = slots.clone().try_acquire_owned() else {
             metrics.tcp_connections_rejected.inc();
-            tracing::warn!(%peer, "TCP connection refused: connection limit reached");
+            if let Some(suppressed) = gate.allow_connection_log(gate.now_ns(Instant::now())) {
+                tracing::warn!(%peer, suppressed, "TCP connection refused: connection limit reached");
+            }
             continue;
         };
         let (gate, hits, metrics, shutdown, tls) = (
@@ -80,12 +82,20 @@ pub async fn run(
                         }
                         Some(Ok(Err(e))) => {
                             metrics.tcp_tls_handshake_failures.inc();
-                            tracing::warn!(%peer, error = %e, "TLS handshake failed");
+                            if let Some(suppressed) =
+                                gate.allow_connection_log(gate.now_ns(Instant::now()))
+                            {
+                                tracing::warn!(%peer, error = %e, suppressed, "TLS handshake failed");
+                            }
                             "tls handshake failed"
                         }
                         Some(Err(_)) => {
                             metrics.tcp_tls_handshake_failures.inc();
-                            tracing::warn!(%peer, "TLS handshake timed out");
+                            if let Some(suppressed) =
+                                gate.allow_connection_log(gate.now_ns(Instant::now()))
+                            {
+                                tracing::warn!(%peer, suppressed, "TLS handshake timed out");
+                            }
                             "tls handshake timed out"
                         }
                     }
