@@ -183,6 +183,12 @@ impl LineDecoder {
             Verified::Unsigned(payload) => (payload, None),
         };
         let mut hit = self.decoder.decode_line(payload, &config.network)?;
+        // `auth.allow_unauthenticated` admits plain lines from sensors without a
+        // key only: a keyed sensor's hits must carry its signature even then, so
+        // the demo switch cannot be used to speak for a real sensor.
+        if signed.is_none() && config.auth.key(hit.sensor).is_some() {
+            return Err(AuthError::Unauthenticated.into());
+        }
         if let Some((sensor, seq)) = signed {
             if hit.sensor != sensor || hit.seq.is_some_and(|s| s != seq) {
                 return Err(AuthError::Mismatch.into());
@@ -234,6 +240,38 @@ impl LineDecoder {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::auth::SensorKey;
+    use crate::config::Config;
+
+    #[test]
+    fn with_unauthenticated_sensors_allowed_a_keyed_sensor_still_must_sign() {
+        let mut config = Config::embedded_default().expect("config");
+        config.auth.allow_unauthenticated = true;
+        config.auth.keys = vec![None; config.network.len()];
+        let key_hex = "000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f";
+        config.auth.keys[0] = Some(SensorKey::from_hex(key_hex).expect("key"));
+        let (keyed, plain) = (config.network.ids[0].clone(), config.network.ids[1].clone());
+        let gate = Arc::new(Gate::new(Arc::new(config)));
+        let metrics = Metrics::new().expect("metrics");
+        let mut decoder = LineDecoder::new(&gate, Transport::Udp, &metrics);
+        let t_ns = crate::app::wall_clock_ns();
+        let line =
+            |sensor: &str| format!(r#"{{"sensor":"{sensor}","emitter":"E-1","t_ns":{t_ns}}}"#);
+        let now = Instant::now();
+        assert!(decoder.decode(line(&plain).as_bytes(), now).is_ok());
+        let refused = decoder
+            .decode(line(&keyed).as_bytes(), now)
+            .expect_err("unsigned");
+        assert_eq!(refused.reason(), "unauthenticated");
+        let mut signed = Vec::new();
+        SensorKey::from_hex(key_hex).expect("key").sign_line(
+            &keyed,
+            1,
+            line(&keyed).as_bytes(),
+            &mut signed,
+        );
+        assert!(decoder.decode(&signed, now).is_ok());
+    }
 
     #[test]
     fn an_emitter_always_maps_to_one_shard_and_shards_share_the_load() {
