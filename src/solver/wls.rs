@@ -905,10 +905,10 @@ fn velocity_score(obs: &[Observation], excluded: &[usize], fit: &Fit, cv: Model)
 /// with covariance `S_aa - S_av S_vv^-1 S_va` and cost `chi2 + v' S_vv^-1 v` (`S`
 /// the straight-line covariance, `v` its velocity). That is exact for a linear
 /// model; here the step is about three sigma at most (the velocity failed its
-/// significance test, chi-square(2) at 1 %) and the hit model is nearly linear over it, so it differs
-/// from the refit by a small fraction of a sigma (tested). `None` when the
-/// refit should decide instead: hits were excluded, or the static residuals
-/// fail the integrity test.
+/// significance test, chi-square(2) at 1 %) and the hit model is nearly linear
+/// over it, so it differs from the refit by a small fraction of a sigma
+/// (tested). `None` when the refit should decide instead: hits were excluded,
+/// or the static residuals fail the integrity test.
 fn held_still(moving: &Attempt, still: Model, hits: usize, cfg: &SolverConfig) -> Option<Attempt> {
     if !moving.excluded.is_empty() {
         return None;
@@ -1086,9 +1086,9 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
 /// The first fit that stands, trying in turn: the chosen model from the start;
 /// for a failed quick turn fit, the straight-line model; from a trio start that
 /// was not clean, the best trio restarts (unless the failure shows that no start
-/// can help); for a failed straight-line fit with the
-/// antenna rate known, the turn model; and in `auto` mode, motion when a static
-/// fit fails or its score test finds a velocity.
+/// can help); for a failed straight-line fit with the antenna rate known, the
+/// turn model; and in `auto` mode, motion when a static fit fails or its score
+/// test finds a velocity.
 fn first_fit(
     window: &Window<'_>,
     cfg: &SolverConfig,
