@@ -345,6 +345,25 @@ pub enum AuthConfigError {
     TlsPaths,
 }
 
+/// The sensor a key is given for: the one with exactly that id, or else the one
+/// sensor whose id equals it ignoring ASCII case. Environment overrides arrive
+/// lower-cased (`BEAMFIX_AUTH__KEYS__R1` sets `auth.keys.r1`), and a deployment
+/// passes keys that way from its secret store; two sensors whose ids differ only
+/// in case cannot be told apart so, and such a key names no sensor.
+fn sensor_of_key_id(network: &Network, id: &str) -> Option<SensorIndex> {
+    network.index_of(id).or_else(|| {
+        let mut matching = network
+            .ids
+            .iter()
+            .filter(|s| s.eq_ignore_ascii_case(id))
+            .filter_map(|s| network.index_of(s));
+        match (matching.next(), matching.next()) {
+            (Some(only), None) => Some(only),
+            _ => None,
+        }
+    })
+}
+
 /// Sensor keys by sensor index, and whether unsigned lines are accepted.
 #[derive(Debug, Clone, Default)]
 pub struct AuthConfig {
@@ -360,8 +379,7 @@ impl AuthConfig {
     pub fn validate(raw: &RawAuth, network: &Network) -> Result<Self, AuthConfigError> {
         let mut keys = vec![None; network.len()];
         for (id, hex) in &raw.keys {
-            let sensor = network
-                .index_of(id)
+            let sensor = sensor_of_key_id(network, id)
                 .ok_or_else(|| AuthConfigError::UnknownSensor(id.clone()))?;
             let key = SensorKey::from_hex(hex).map_err(|source| AuthConfigError::Key {
                 id: id.clone(),

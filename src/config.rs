@@ -1250,6 +1250,28 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_sensor_key_from_the_environment_reaches_its_sensor_despite_the_lower_case() {
+        let hex = "000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f";
+        let c = Config::from_toml_with_env(
+            EMBEDDED_DEFAULT,
+            [("BEAMFIX_AUTH__KEYS__R1".to_owned(), hex.to_owned())],
+        )
+        .expect("valid");
+        let r1 = c.network.index_of("R1").expect("R1");
+        assert!(c.auth.key(r1).is_some());
+        let keyed = (0..c.network.len())
+            .filter(|&i| c.auth.keys[i].is_some())
+            .count();
+        assert_eq!(keyed, 1);
+        let err = Config::from_toml_with_env(
+            EMBEDDED_DEFAULT,
+            [("BEAMFIX_AUTH__KEYS__R9".to_owned(), hex.to_owned())],
+        )
+        .expect_err("no such sensor");
+        assert!(err.to_string().contains("r9"), "{err}");
+    }
+
+    #[test]
     fn engine_shards_zero_is_one_per_core_and_a_count_stands() {
         let with = |n: &str| {
             Config::from_toml_with_env(

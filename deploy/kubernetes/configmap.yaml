@@ -31,9 +31,10 @@ data:
     # overlay_geojson_path = "/etc/beamfix/fairway.geojson"
 
     # Every hit must be signed with its sensor's key (docs/protocol.md). Keys are
-    # secrets: keep this file in a Secret instead of a ConfigMap once it holds
-    # them, as [auth.keys] R1 = "<64 hex digits>", one per sensor. Until then the
-    # daemon rejects every hit (and names the sensors without a key at start).
+    # secrets and stay out of this ConfigMap: deployment.yaml takes them from
+    # the Secret beamfix-sensor-keys as BEAMFIX_AUTH__KEYS__<SENSOR ID>
+    # variables. Without it the daemon rejects every hit (and names the
+    # sensors without a key at start).
 
     [[sensors]]
     id = "R1"

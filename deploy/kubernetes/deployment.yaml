@@ -49,6 +49,16 @@ spec:
               value: "0.0.0.0:9100"
             - name: BEAMFIX_LOG
               value: info
+          # Sensor keys, one variable per sensor (BEAMFIX_AUTH__KEYS__R1=<hex>),
+          # from a Secret kept out of this repository:
+          #   kubectl create secret generic beamfix-sensor-keys \
+          #     --from-literal=BEAMFIX_AUTH__KEYS__R1=$(openssl rand -hex 32) ...
+          # Without it the daemon starts but rejects every hit (`no_key`) and
+          # names the sensors without a key in its log.
+          envFrom:
+            - secretRef:
+                name: beamfix-sensor-keys
+                optional: true
           ports:
             - name: hits-udp
               containerPort: 4700
