@@ -689,6 +689,16 @@ pub fn auto_engine_shards() -> usize {
         .clamp(1, 64)
 }
 
+/// A configured engine count resolved: 0 is [`auto_engine_shards`], any other
+/// count stands (its range is checked where it is read).
+#[must_use]
+pub fn resolve_engine_shards(configured: usize) -> usize {
+    match configured {
+        0 => auto_engine_shards(),
+        n => n,
+    }
+}
+
 /// `[server]` as written. Every key has a default, so a core config (or scenario)
 /// file without the table serves as is, on loopback.
 #[derive(Debug, Clone, Deserialize)]
@@ -841,8 +851,7 @@ impl ServerConfig {
             metrics_addr: raw.metrics_addr,
             hit_queue_capacity: at_least_one("server.hit_queue_capacity", raw.hit_queue_capacity)?,
             engine_shards: match raw.engine_shards {
-                0 => auto_engine_shards(),
-                1..=64 => raw.engine_shards,
+                0..=64 => resolve_engine_shards(raw.engine_shards),
                 n => {
                     return Err(ConfigError::OutOfRange {
                         key: "server.engine_shards",

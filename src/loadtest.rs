@@ -47,13 +47,10 @@ pub struct FleetArgs {
 }
 
 impl FleetArgs {
-    /// `--shards` resolved: 0 is [`crate::config::auto_engine_shards`].
+    /// `--shards` resolved as `server.engine_shards` is.
     #[must_use]
     pub fn engine_shards(&self) -> usize {
-        match self.shards {
-            0 => crate::config::auto_engine_shards(),
-            n => n,
-        }
+        crate::config::resolve_engine_shards(self.shards)
     }
 }
 
