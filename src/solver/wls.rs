@@ -560,7 +560,7 @@ fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) ->
 /// tried only when the first is not a few sigma either.
 fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
     let obs = window.obs;
-    let good_start = GOOD_START_CHI2_PER_HIT * obs.len() as f64;
+    let good_start = good_start_cost(obs);
     let mut best: Option<Start> = None;
     // The pass of a candidate that lost, reused for the next one.
     let mut spare: Option<PhasedPass> = None;
@@ -996,6 +996,12 @@ const SAME_BASIN_M: f64 = 5.0;
 /// Two minima closer than this (metres) are the same one.
 const SAME_MINIMUM_M: f64 = 1e-3;
 
+/// The start cost (a chi-square) at or under which a start is clean: residuals
+/// of a few sigma, [`GOOD_START_CHI2_PER_HIT`] a hit.
+fn good_start_cost(obs: &[Observation]) -> f64 {
+    GOOD_START_CHI2_PER_HIT * obs.len() as f64
+}
+
 fn position_of(theta: &Vec6) -> Vector2<f64> {
     Vector2::new(theta[IX], theta[IY])
 }
@@ -1076,7 +1082,7 @@ pub fn solve(window: &Window<'_>, cfg: &SolverConfig) -> Result<Solution, SolveE
     let start = initial(&window, period_s, model)
         .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
     let theta0 = start.theta;
-    let clean_start = start.cost <= GOOD_START_CHI2_PER_HIT * obs.len() as f64;
+    let clean_start = start.cost <= good_start_cost(obs);
     let first = first_fit(&window, cfg, model, &start, clean_start, period_s)
         .map_err(|e| explain_failure(&window, &theta0, period_s, cfg, e))?;
     let (best, sample) = refine_motion(&window, cfg, first);
@@ -1294,7 +1300,7 @@ fn explain_failure(
     cfg: &SolverConfig,
     error: SolveError,
 ) -> SolveError {
-    let position = Vector2::new(theta0[IX], theta0[IY]);
+    let position = position_of(theta0);
     let model = Model {
         motion: FitMotion::Static,
         period_known: window.period_known,
@@ -1360,7 +1366,7 @@ fn finish(
     antenna_rate_sample: Option<(f64, f64)>,
     cfg: &SolverConfig,
 ) -> Result<Solution, SolveError> {
-    let position = Vector2::new(fit.theta[IX], fit.theta[IY]);
+    let position = position_of(&fit.theta);
     let cov = fit.cov.fixed_view::<2, 2>(IX, IX).into_owned();
     let period_s = fit.theta[IP];
     let d = drms(&cov);
