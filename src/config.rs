@@ -13,7 +13,7 @@ use serde::Deserialize;
 
 use crate::geo::{GeoError, UtmFrame};
 use crate::model::SensorIndex;
-use crate::solver::geometry::Chi2Table;
+use crate::solver::geometry::{chi2_upper_quantile, Chi2Table};
 
 pub mod dashboard;
 pub use dashboard::DashboardConfig;
@@ -902,6 +902,12 @@ pub struct TrackingConfig {
     pub initial_speed_sigma_mps: f64,
     /// Probability that a consistent fix fails the innovation gate.
     pub gate_false_alarm: f64,
+    /// The gate's chi-square thresholds for `gate_false_alarm`: a fix with a
+    /// position only (2 degrees of freedom) and one with a velocity too (4).
+    /// Computed once here: the quantile is a bisection over the incomplete gamma
+    /// function, and on every track update it cost a sixth of the engine's time.
+    pub gate_chi2_position: f64,
+    pub gate_chi2_with_velocity: f64,
     /// Consecutive gated-out fixes after which the track restarts from the newest.
     pub reset_after_gate_failures: u32,
     pub stale_after_ns: i64,
@@ -937,6 +943,8 @@ impl TrackingConfig {
             accel_sigma_mps2: raw.accel_sigma_mps2,
             initial_speed_sigma_mps: raw.initial_speed_sigma_mps,
             gate_false_alarm: raw.gate_false_alarm,
+            gate_chi2_position: chi2_upper_quantile(2, raw.gate_false_alarm),
+            gate_chi2_with_velocity: chi2_upper_quantile(4, raw.gate_false_alarm),
             reset_after_gate_failures: raw.reset_after_gate_failures.max(1),
             stale_after_ns: (raw.stale_after_s * 1e9) as i64,
             expire_after_ns: (raw.expire_after_s * 1e9) as i64,
@@ -1296,6 +1304,29 @@ mod tests {
         assert_eq!(with("3").expect("valid").server.engine_shards, 3);
         let err = with("65").expect_err("out of range");
         assert!(err.to_string().contains("engine_shards"), "{err}");
+    }
+
+    #[test]
+    fn the_track_gate_thresholds_are_the_chi_square_quantiles_of_its_false_alarm_rate() {
+        let with = |alpha: &str| {
+            Config::from_toml_with_env(
+                EMBEDDED_DEFAULT,
+                [(
+                    "BEAMFIX_TRACKING__GATE_FALSE_ALARM".to_owned(),
+                    alpha.to_owned(),
+                )],
+            )
+            .expect("valid")
+            .tracking
+        };
+        // With 2 degrees of freedom the quantile is -2 ln(alpha); with 4, the
+        // root of (1 + x/2) exp(-x/2) = alpha (23.5128 for 1e-4, from tables).
+        let t = with("1e-4");
+        assert!((t.gate_chi2_position - 18.420_681).abs() < 1e-5);
+        assert!((t.gate_chi2_with_velocity - 23.512_8).abs() < 1e-3);
+        let t = with("0.01");
+        assert!((t.gate_chi2_position - 9.210_340).abs() < 1e-5);
+        assert!((t.gate_chi2_with_velocity - 13.276_7).abs() < 1e-3);
     }
 
     const MINIMAL: &str = r#"

@@ -25,7 +25,7 @@ use nalgebra::{Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
 use crate::config::TrackingConfig;
 use crate::model::{EmitterId, NS_PER_S};
 use crate::pipeline::Fix;
-use crate::solver::geometry::{bearing, chi2_upper_quantile, drms, ellipse95, Ellipse};
+use crate::solver::geometry::{bearing, drms, ellipse95, Ellipse};
 
 /// One fix as the filter sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -352,11 +352,11 @@ impl Tracker {
                 let mut r = SMatrix::<f64, 4, 4>::zeros();
                 r.fixed_view_mut::<2, 2>(0, 0).copy_from(&m.covariance_m2);
                 r.fixed_view_mut::<2, 2>(2, 2).copy_from(&v_cov);
-                correct::<4>(&predicted, &z, &r, config.gate_false_alarm)
+                correct::<4>(&predicted, &z, &r, config.gate_chi2_with_velocity)
             }
             None => {
                 let z = SVector::<f64, 2>::new(m.position_m.x, m.position_m.y);
-                correct::<2>(&predicted, &z, &m.covariance_m2, config.gate_false_alarm)
+                correct::<2>(&predicted, &z, &m.covariance_m2, config.gate_chi2_position)
             }
         };
         match corrected {
@@ -459,13 +459,13 @@ pub fn predict(e: &Estimate, t_ns: i64, accel_sigma_mps2: f64) -> Estimate {
 }
 
 /// The Kalman correction of `predicted` by a measurement of the first `D`
-/// state components, or `None` when the innovation fails the gate (or its
-/// covariance is singular).
+/// state components, or `None` when the innovation's squared Mahalanobis
+/// distance exceeds `gate_chi2` (or its covariance is singular).
 fn correct<const D: usize>(
     predicted: &Estimate,
     z: &SVector<f64, D>,
     r: &SMatrix<f64, D, D>,
-    gate_false_alarm: f64,
+    gate_chi2: f64,
 ) -> Option<Estimate> {
     let mut h = SMatrix::<f64, D, 4>::zeros();
     for i in 0..D {
@@ -476,8 +476,7 @@ fn correct<const D: usize>(
     let s = h * p * h.transpose() + r;
     let s_inv = s.try_inverse()?;
     let d2 = (innovation.transpose() * s_inv * innovation)[(0, 0)];
-    let dim = u32::try_from(D).unwrap_or(u32::MAX);
-    if !d2.is_finite() || d2 > chi2_upper_quantile(dim, gate_false_alarm) {
+    if !d2.is_finite() || d2 > gate_chi2 {
         return None;
     }
     let k = p * h.transpose() * s_inv;

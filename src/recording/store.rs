@@ -228,6 +228,18 @@ impl Store {
         Ok(written)
     }
 
+    /// Bytes of the database as SQLite counts its pages, free ones included
+    /// (the WAL not counted; the file shrinks to this at a checkpoint).
+    pub fn allocated_bytes(&self) -> Result<u64, RecordingError> {
+        let (pages, size): (i64, i64) = self.conn.query_row(
+            "SELECT (SELECT page_count FROM pragma_page_count()),
+                    (SELECT page_size FROM pragma_page_size())",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )?;
+        Ok(u64::try_from((pages * size).max(0)).unwrap_or(0))
+    }
+
     /// Bytes of live data (pages in use; the WAL not counted).
     pub fn live_bytes(&self) -> Result<u64, RecordingError> {
         let (pages, free, size): (i64, i64, i64) = self.conn.query_row(
@@ -293,8 +305,12 @@ impl Store {
             }
         }
         if pruned.rows > 0 {
-            // Gives the freed pages back, so that live_bytes below sees them go.
-            self.conn.execute_batch("PRAGMA incremental_vacuum;")?;
+            // Gives the freed pages back to the file. Each step of this pragma
+            // frees one page and returns a row, so it is stepped to the end
+            // (`execute_batch` steps once: the file kept every freed page).
+            let mut vacuum = self.conn.prepare_cached("PRAGMA incremental_vacuum")?;
+            let mut freed = vacuum.query([])?;
+            while freed.next()?.is_some() {}
         }
         if let Some(limit) = max_size_bytes {
             pruned.more |= pruned.rows > 0 && self.live_bytes()? > limit;

@@ -41,6 +41,11 @@ const IR: usize = 6;
 
 /// Iteration cap of one fit; a warm start converges in two or three.
 const MAX_ITERATIONS: u32 = 15;
+/// A rate of turn (rad/s, 11.5 deg/s) past which a turn fit with the antenna-rate
+/// prior is abandoned for the straight line. Large ships turn at under 1 deg/s
+/// and most craft at a few; a small fast boat can turn faster, and is then
+/// fitted as moving straight over each window.
+const MAX_TURN_RATE_RAD_S: f64 = 0.2;
 /// Restarts tried after a failed first fit.
 const MAX_RESTARTS: usize = 3;
 /// A step shorter than this (metres) ends the iteration.
@@ -464,6 +469,15 @@ fn fit(
         let delta = chol.solve(&rhs);
         let mut candidate = theta + delta;
         candidate[ITN] = wrap_near_zero(candidate[ITN], candidate[IP]);
+        if active[IR] && model.rate_prior.is_some() && candidate[IR].abs() > MAX_TURN_RATE_RAD_S {
+            // Off into turns no vessel makes: over a short window the rate of
+            // turn is weakly held, and such fits crawl along a curved valley
+            // to the iteration cap. The caller falls back to a straight line.
+            // (Not a fit without the antenna-rate prior: its rate of turn is
+            // the window's own sample of the antenna rate, which a cut would
+            // bias, and it is kept only when significant.)
+            return Err(SolveError::NoConvergence { iterations });
+        }
         let step_m = delta[IX].hypot(delta[IY]);
         // Gauss–Newton's predicted decrease of the cost (chi-square units).
         let predicted_decrease = delta.dot(&rhs);
@@ -1479,20 +1493,30 @@ mod tests {
     use crate::evaluate;
     use crate::sim::track::Track;
 
+    /// `obs` of a steady window (`evaluate::steady_window`) as the solver sees it
+    /// with no previous fix, at the period `fix` estimated.
+    fn cold_window<'a>(
+        obs: &'a [Observation],
+        config: &crate::config::Config,
+        fix: &crate::pipeline::Fix,
+    ) -> Window<'a> {
+        Window {
+            obs,
+            sweep_start: obs.len() - config.network.len(),
+            period_s: fix.solution.period_s,
+            period_known: false,
+            hint: None,
+            antenna_rate: None,
+            want_antenna_sample: false,
+        }
+    }
+
     #[test]
     fn static_fit_conditioned_on_a_straight_line_fit_matches_a_refit() {
         for position in [(60.0, -40.0), (-150.0, 300.0), (120.0, 650.0)] {
             let track = Track::fixed(Vector2::new(position.0, position.1), 0.4);
             let (config, obs, fix) = evaluate::steady_window(track);
-            let window = Window {
-                obs: &obs,
-                sweep_start: obs.len() - config.network.len(),
-                period_s: fix.solution.period_s,
-                period_known: false,
-                hint: None,
-                antenna_rate: None,
-                want_antenna_sample: false,
-            };
+            let window = cold_window(&obs, &config, &fix);
             let cfg = &config.solver;
             let cv = Model {
                 motion: FitMotion::ConstantVelocity,
@@ -1535,6 +1559,47 @@ mod tests {
                 b.chi2
             );
             assert_eq!(conditioned.model, refit.model);
+        }
+    }
+
+    /// A turn fit of a vessel circling at `turn_rate_rad_s`, with the antenna rate
+    /// known, from the window's own fix (the rate of turn starting at zero).
+    fn turn_fit_of_a_circling_vessel(turn_rate_rad_s: f64) -> Result<Attempt, Failed> {
+        let track =
+            Track::circle(Vector2::new(100.0, 200.0), 0.3, 5.0, turn_rate_rad_s).expect("a circle");
+        let (config, obs, fix) = evaluate::steady_window(track);
+        let window = cold_window(&obs, &config, &fix);
+        let velocity = fix.solution.velocity.map_or(Vector2::zeros(), |(v, _)| v);
+        let mut theta0 = start_theta(fix.solution.position_m, velocity, fix.solution.period_s);
+        theta0[ITN] = phase_for(&obs, &theta0);
+        // The beam turns at the antenna's rate plus the vessel's.
+        let ct = Model {
+            motion: FitMotion::ConstantTurn,
+            period_known: false,
+            rate_prior: Some(RatePrior {
+                rate_rad_s: TAU / fix.solution.period_s - turn_rate_rad_s,
+                sigma_rad_s: 1e-3,
+            }),
+        };
+        Attempt::run(&window, theta0, ct, &config.solver, Vec::new(), false)
+    }
+
+    #[test]
+    fn a_turn_fit_that_heads_past_any_vessels_rate_of_turn_is_abandoned() {
+        // 3 deg/s, a brisk turn: fitted as that turn.
+        let brisk = turn_fit_of_a_circling_vessel(0.052).expect("a turn fit");
+        assert!(
+            (brisk.fit.theta[IR] - 0.052).abs() < 0.005,
+            "rate of turn {}",
+            brisk.fit.theta[IR]
+        );
+        // 20 deg/s on a 14 m circle: the fit heads for it and gives up at once.
+        match turn_fit_of_a_circling_vessel(0.35) {
+            Err(Failed {
+                error: SolveError::NoConvergence { iterations },
+                ..
+            }) => assert!(iterations < MAX_ITERATIONS, "{iterations} iterations"),
+            other => panic!("expected an abandoned fit, got {:?}", other.map(|a| a.fit)),
         }
     }
 }
