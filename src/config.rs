@@ -1266,36 +1266,28 @@ mod shipped_config_tests {
 mod tests {
     use super::*;
 
+    /// The embedded default with one environment override.
+    fn default_with(name: &str, value: &str) -> Result<Config, ConfigError> {
+        Config::from_toml_with_env(EMBEDDED_DEFAULT, [(name.to_owned(), value.to_owned())])
+    }
+
     #[test]
     fn a_sensor_key_from_the_environment_reaches_its_sensor_despite_the_lower_case() {
         let hex = "000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f";
-        let c = Config::from_toml_with_env(
-            EMBEDDED_DEFAULT,
-            [("BEAMFIX_AUTH__KEYS__R1".to_owned(), hex.to_owned())],
-        )
-        .expect("valid");
+        let c = default_with("BEAMFIX_AUTH__KEYS__R1", hex).expect("valid");
         let r1 = c.network.index_of("R1").expect("R1");
         assert!(c.auth.key(r1).is_some());
         let keyed = (0..c.network.len())
             .filter(|&i| c.auth.keys[i].is_some())
             .count();
         assert_eq!(keyed, 1);
-        let err = Config::from_toml_with_env(
-            EMBEDDED_DEFAULT,
-            [("BEAMFIX_AUTH__KEYS__R9".to_owned(), hex.to_owned())],
-        )
-        .expect_err("no such sensor");
+        let err = default_with("BEAMFIX_AUTH__KEYS__R9", hex).expect_err("no such sensor");
         assert!(err.to_string().contains("r9"), "{err}");
     }
 
     #[test]
     fn engine_shards_zero_is_one_per_core_and_a_count_stands() {
-        let with = |n: &str| {
-            Config::from_toml_with_env(
-                EMBEDDED_DEFAULT,
-                [("BEAMFIX_SERVER__ENGINE_SHARDS".to_owned(), n.to_owned())],
-            )
-        };
+        let with = |n: &str| default_with("BEAMFIX_SERVER__ENGINE_SHARDS", n);
         let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
         assert_eq!(
             with("0").expect("valid").server.engine_shards,
@@ -1309,15 +1301,9 @@ mod tests {
     #[test]
     fn the_track_gate_thresholds_are_the_chi_square_quantiles_of_its_false_alarm_rate() {
         let with = |alpha: &str| {
-            Config::from_toml_with_env(
-                EMBEDDED_DEFAULT,
-                [(
-                    "BEAMFIX_TRACKING__GATE_FALSE_ALARM".to_owned(),
-                    alpha.to_owned(),
-                )],
-            )
-            .expect("valid")
-            .tracking
+            default_with("BEAMFIX_TRACKING__GATE_FALSE_ALARM", alpha)
+                .expect("valid")
+                .tracking
         };
         // With 2 degrees of freedom the quantile is -2 ln(alpha); with 4, the
         // root of (1 + x/2) exp(-x/2) = alpha (23.5128 for 1e-4, from tables).
