@@ -900,12 +900,12 @@ pub struct TrackingConfig {
     /// 1-sigma of each velocity component of a new track without a fitted
     /// velocity, m/s.
     pub initial_speed_sigma_mps: f64,
-    /// Probability that a consistent fix fails the innovation gate.
-    pub gate_false_alarm: f64,
-    /// The gate's chi-square thresholds for `gate_false_alarm`: a fix with a
-    /// position only (2 degrees of freedom) and one with a velocity too (4).
-    /// Computed once here: the quantile is a bisection over the incomplete gamma
-    /// function, and on every track update it cost a sixth of the engine's time.
+    /// The innovation gate's chi-square thresholds, exceeded by a consistent fix
+    /// with probability `tracking.gate_false_alarm`: for a fix with a position
+    /// only (2 degrees of freedom) and for one with a velocity too (4). Only the
+    /// thresholds are kept, computed once here: the quantile is a bisection over
+    /// the incomplete gamma function, and on every track update it cost a sixth
+    /// of the engine's time.
     pub gate_chi2_position: f64,
     pub gate_chi2_with_velocity: f64,
     /// Consecutive gated-out fixes after which the track restarts from the newest.
@@ -942,7 +942,6 @@ impl TrackingConfig {
         Ok(Self {
             accel_sigma_mps2: raw.accel_sigma_mps2,
             initial_speed_sigma_mps: raw.initial_speed_sigma_mps,
-            gate_false_alarm: raw.gate_false_alarm,
             gate_chi2_position: chi2_upper_quantile(2, raw.gate_false_alarm),
             gate_chi2_with_velocity: chi2_upper_quantile(4, raw.gate_false_alarm),
             reset_after_gate_failures: raw.reset_after_gate_failures.max(1),

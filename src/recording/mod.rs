@@ -657,10 +657,10 @@ mod tests {
         assert!(deleted > 0);
         assert!(passes > 1, "a pass deletes at most 51 rows a table");
         assert!(store.live_bytes().expect("size") <= limit);
-        // The freed pages went back: no more than a few are left on the free
-        // list (the file itself shrinks at the next checkpoint).
-        let slack = store.allocated_bytes().expect("size") - store.live_bytes().expect("size");
-        assert!(slack <= 16 * 4096, "{slack} bytes of free pages kept");
+        // The freed pages went back: none is left on the free list (the file
+        // itself shrinks at the next checkpoint).
+        let free = store.allocated_bytes().expect("size") - store.live_bytes().expect("size");
+        assert_eq!(free, 0, "bytes of free pages kept");
         let reader = Reader::open(&path).expect("read");
         let left = reader.hit_times().expect("hits");
         // The newest hit survives; the oldest went.

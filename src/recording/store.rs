@@ -14,6 +14,9 @@ use super::{Entry, OutputKind, RecordingError};
 
 /// Version of the schema below; a database of another version is refused.
 pub const SCHEMA_VERSION: i64 = 1;
+/// Free pages one retention pass gives back to the file, at most (32 MiB of
+/// 4 KiB pages; a pass of `prune`'s deletes frees a few thousand).
+const VACUUM_PAGES_PER_PASS: i64 = 8192;
 
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS schema_version (
@@ -240,6 +243,15 @@ impl Store {
         Ok(u64::try_from((pages * size).max(0)).unwrap_or(0))
     }
 
+    /// Pages on the free list: freed by deletes, not yet given back to the file.
+    fn free_pages(&self) -> Result<i64, RecordingError> {
+        Ok(self.conn.query_row(
+            "SELECT freelist_count FROM pragma_freelist_count()",
+            [],
+            |r| r.get(0),
+        )?)
+    }
+
     /// Bytes of live data (pages in use; the WAL not counted).
     pub fn live_bytes(&self) -> Result<u64, RecordingError> {
         let (pages, free, size): (i64, i64, i64) = self.conn.query_row(
@@ -304,13 +316,22 @@ impl Store {
                 pruned.rows += removed;
             }
         }
-        if pruned.rows > 0 {
-            // Gives the freed pages back to the file. Each step of this pragma
-            // frees one page and returns a row, so it is stepped to the end
-            // (`execute_batch` steps once: the file kept every freed page).
-            let mut vacuum = self.conn.prepare_cached("PRAGMA incremental_vacuum")?;
+        // Gives freed pages back to the file, a bounded number a pass (a file
+        // that an older build left full of free pages is shrunk over several
+        // passes, not in one stall). Each step of the pragma frees one page and
+        // returns a row, so it is stepped to the end (`execute_batch` steps once:
+        // the file used to keep every page it ever had).
+        let free_before = self.free_pages()?;
+        if free_before > 0 {
+            let mut vacuum = self.conn.prepare_cached(&format!(
+                "PRAGMA incremental_vacuum({VACUUM_PAGES_PER_PASS})"
+            ))?;
             let mut freed = vacuum.query([])?;
             while freed.next()?.is_some() {}
+            // More to give back, and giving back works (a file made without
+            // auto-vacuum keeps its free pages whatever is done here).
+            let free_after = self.free_pages()?;
+            pruned.more |= free_after > 0 && free_after < free_before;
         }
         if let Some(limit) = max_size_bytes {
             pruned.more |= pruned.rows > 0 && self.live_bytes()? > limit;
