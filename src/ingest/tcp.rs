@@ -50,7 +50,7 @@ pub async fn run(
         };
         let Ok(permit) = slots.clone().try_acquire_owned() else {
             metrics.tcp_connections_rejected.inc();
-            if let Some(suppressed) = gate.allow_connection_log(gate.now_ns(Instant::now())) {
+            if let Some(suppressed) = connection_warning_now(&gate) {
                 tracing::warn!(%peer, suppressed, "TCP connection refused: connection limit reached");
             }
             continue;
@@ -82,18 +82,14 @@ pub async fn run(
                         }
                         Some(Ok(Err(e))) => {
                             metrics.tcp_tls_handshake_failures.inc();
-                            if let Some(suppressed) =
-                                gate.allow_connection_log(gate.now_ns(Instant::now()))
-                            {
+                            if let Some(suppressed) = connection_warning_now(&gate) {
                                 tracing::warn!(%peer, error = %e, suppressed, "TLS handshake failed");
                             }
                             "tls handshake failed"
                         }
                         Some(Err(_)) => {
                             metrics.tcp_tls_handshake_failures.inc();
-                            if let Some(suppressed) =
-                                gate.allow_connection_log(gate.now_ns(Instant::now()))
-                            {
+                            if let Some(suppressed) = connection_warning_now(&gate) {
                                 tracing::warn!(%peer, suppressed, "TLS handshake timed out");
                             }
                             "tls handshake timed out"
@@ -107,6 +103,12 @@ pub async fn run(
         });
     }
     tracing::debug!("TCP source stopped");
+}
+
+/// Whether a connection-level warning may be logged now (the gate's limiter at
+/// the process clock): `Some(suppressed since the last one)`.
+fn connection_warning_now(gate: &Gate) -> Option<u64> {
+    gate.allow_connection_log(gate.now_ns(Instant::now()))
 }
 
 /// Serves one connection (plain or TLS); returns why it ended.

@@ -659,8 +659,7 @@ mod tests {
         assert!(store.live_bytes().expect("size") <= limit);
         // The freed pages went back: none is left on the free list (the file
         // itself shrinks at the next checkpoint).
-        let free = store.allocated_bytes().expect("size") - store.live_bytes().expect("size");
-        assert_eq!(free, 0, "bytes of free pages kept");
+        assert_eq!(store.free_pages().expect("pages"), 0, "free pages kept");
         let reader = Reader::open(&path).expect("read");
         let left = reader.hit_times().expect("hits");
         // The newest hit survives; the oldest went.

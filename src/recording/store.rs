@@ -231,20 +231,8 @@ impl Store {
         Ok(written)
     }
 
-    /// Bytes of the database as SQLite counts its pages, free ones included
-    /// (the WAL not counted; the file shrinks to this at a checkpoint).
-    pub fn allocated_bytes(&self) -> Result<u64, RecordingError> {
-        let (pages, size): (i64, i64) = self.conn.query_row(
-            "SELECT (SELECT page_count FROM pragma_page_count()),
-                    (SELECT page_size FROM pragma_page_size())",
-            [],
-            |r| Ok((r.get(0)?, r.get(1)?)),
-        )?;
-        Ok(u64::try_from((pages * size).max(0)).unwrap_or(0))
-    }
-
     /// Pages on the free list: freed by deletes, not yet given back to the file.
-    fn free_pages(&self) -> Result<i64, RecordingError> {
+    pub fn free_pages(&self) -> Result<i64, RecordingError> {
         Ok(self.conn.query_row(
             "SELECT freelist_count FROM pragma_freelist_count()",
             [],
