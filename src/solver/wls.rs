@@ -935,10 +935,8 @@ fn held_still(moving: &Attempt, still: Model, hits: usize, cfg: &SolverConfig) -
     // Cross-covariance of every parameter with the velocity, and the gain.
     let s_av = fit.cov.fixed_view::<NP, 2>(0, IVX).into_owned();
     let gain = s_av * s_vv_inv;
-    let mut theta = fit.theta - s_av * pull;
+    let mut theta = without_inactive_motion(fit.theta - s_av * pull, still);
     let mut cov = fit.cov - gain * s_av.transpose();
-    theta[IVX] = 0.0;
-    theta[IVY] = 0.0;
     theta[ITN] = wrap_near_zero(theta[ITN], theta[IP]);
     for i in [IVX, IVY] {
         for j in 0..NP {
@@ -1267,12 +1265,10 @@ fn refine_motion(
             } else if cfg.motion == MotionModel::Auto && !moving {
                 // A velocity the data do not need only adds variance: hold still.
                 let still = best.model.with_motion(FitMotion::Static);
-                if let Some(a) = held_still(&best, still, obs.len(), cfg).or_else(|| {
-                    let mut theta = best.fit.theta;
-                    theta[IVX] = 0.0;
-                    theta[IVY] = 0.0;
-                    best.refit(window, theta, still, cfg)
-                }) {
+                // (`fit` starts the static model with the velocity set to none.)
+                if let Some(a) = held_still(&best, still, obs.len(), cfg)
+                    .or_else(|| best.refit(window, best.fit.theta, still, cfg))
+                {
                     best = a;
                 }
             }
