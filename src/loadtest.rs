@@ -204,6 +204,21 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
+/// "p50 ..  p90 ..  p99 ..  p99.9 ..  max .." of sorted values, with `decimals`
+/// decimals.
+#[must_use]
+pub fn percentiles(sorted: &[f64], decimals: usize) -> String {
+    let max = sorted.last().copied().unwrap_or(f64::NAN);
+    format!(
+        "p50 {:.d$}  p90 {:.d$}  p99 {:.d$}  p99.9 {:.d$}  max {max:.d$}",
+        quantile(sorted, 0.5),
+        quantile(sorted, 0.9),
+        quantile(sorted, 0.99),
+        quantile(sorted, 0.999),
+        d = decimals
+    )
+}
+
 /// The upper bound of the histogram bucket holding quantile `q`: an upper bound
 /// of that quantile, at the bucket resolution (a factor of 2 here).
 #[must_use]
@@ -236,6 +251,82 @@ pub fn kernel_udp_drops(port: u16) -> Option<u64> {
             None
         }
     })
+}
+
+/// The machine's CPU time by state, summed over its cores, in clock ticks (the
+/// first line of `/proc/stat`). On a virtual machine, `steal` is time a vCPU
+/// was ready to run and the hypervisor ran something else: it shows as stalls
+/// of whole milliseconds in any latency figure taken there.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CpuTimes {
+    busy: u64,
+    idle: u64,
+    steal: u64,
+}
+
+/// Shares of the CPU time between two [`CpuTimes`] readings, percent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CpuShares {
+    pub busy_pct: f64,
+    pub idle_pct: f64,
+    pub steal_pct: f64,
+}
+
+impl CpuTimes {
+    /// The `cpu` line of `/proc/stat`'s text: user nice system idle iowait irq
+    /// softirq steal (guest time is already part of user).
+    #[must_use]
+    pub fn parse(stat: &str) -> Option<Self> {
+        let line = stat.lines().find(|l| l.starts_with("cpu "))?;
+        let v: Vec<u64> = line
+            .split_whitespace()
+            .skip(1)
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .ok()?;
+        let at = |i: usize| v.get(i).copied().unwrap_or(0);
+        (v.len() >= 4).then(|| Self {
+            busy: at(0) + at(1) + at(2) + at(5) + at(6),
+            idle: at(3) + at(4),
+            steal: at(7),
+        })
+    }
+
+    /// This machine's, now (`None` where `/proc/stat` cannot be read).
+    #[must_use]
+    pub fn read() -> Option<Self> {
+        Self::parse(&std::fs::read_to_string("/proc/stat").ok()?)
+    }
+
+    /// The shares of the time from `earlier` to `self`.
+    #[must_use]
+    pub fn since(self, earlier: Self) -> CpuShares {
+        let busy = self.busy.saturating_sub(earlier.busy) as f64;
+        let idle = self.idle.saturating_sub(earlier.idle) as f64;
+        let steal = self.steal.saturating_sub(earlier.steal) as f64;
+        let total = (busy + idle + steal).max(1.0);
+        CpuShares {
+            busy_pct: 100.0 * busy / total,
+            idle_pct: 100.0 * idle / total,
+            steal_pct: 100.0 * steal / total,
+        }
+    }
+}
+
+/// One line for a benchmark's report: what the machine's CPUs did from
+/// `earlier` to now.
+#[must_use]
+pub fn host_line(earlier: Option<CpuTimes>) -> String {
+    match (earlier, CpuTimes::read()) {
+        (Some(a), Some(b)) => {
+            let s = b.since(a);
+            format!(
+                "host:    CPU time over the run {:.0} % busy, {:.0} % idle, {:.1} % stolen by the hypervisor (steal)",
+                s.busy_pct, s.idle_pct, s.steal_pct
+            )
+        }
+        _ => "host:    CPU time not available (no /proc/stat)".to_owned(),
+    }
 }
 
 /// Resident set size of this process, bytes (`VmRSS` of `/proc/self/status`).
@@ -389,6 +480,7 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
         let datagrams = Arc::new(datagrams);
         let stamps = Arc::new((0..datagrams.len()).map(|_| AtomicU64::new(0)).collect());
         let epoch = Instant::now();
+        let cpu_before = CpuTimes::read();
         let sender = send_thread(addrs.udp, datagrams.clone(), stamps, epoch);
         let udp = metrics.transport(crate::ingest::Transport::Udp);
         // Wait for the sender, then for the engine to drain (processed stops
@@ -413,6 +505,7 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
             }
         }
         let drain_elapsed = epoch.elapsed();
+        let host = host_line(cpu_before);
         let kernel_after = kernel_udp_drops(addrs.udp.port()).unwrap_or(0);
         let received = udp.received.get();
         let processed = udp.processed.get();
@@ -456,6 +549,7 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
             drain_elapsed.as_secs_f64(),
             processed as f64 / drain_elapsed.as_secs_f64()
         );
+        println!("{host}");
         Ok(())
     })
 }
@@ -525,6 +619,7 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
         let datagrams = Arc::new(datagrams);
         let stamps: Arc<Vec<AtomicU64>> =
             Arc::new((0..datagrams.len()).map(|_| AtomicU64::new(0)).collect());
+        let cpu_before = CpuTimes::read();
         let sender = send_thread(addrs.udp, datagrams.clone(), stamps.clone(), epoch);
         while !sender.is_finished() {
             tokio::time::sleep(Duration::from_millis(50)).await;
@@ -532,6 +627,7 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
         let send_elapsed = sender
             .join()
             .map_err(|_| anyhow::anyhow!("sender thread panicked"))??;
+        let host = host_line(cpu_before);
         tokio::time::sleep(Duration::from_millis(500)).await;
         let publish = &metrics.hit_to_publish_seconds;
         let publish_mean_us = publish.get_sample_sum() / publish.get_sample_count().max(1) as f64 * 1e6;
@@ -563,18 +659,15 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
             n_hits as f64 / send_elapsed.as_secs_f64()
         );
         println!(
-            "hit-to-WebSocket latency over {} fixes (ms): p50 {:.3}  p90 {:.3}  p99 {:.3}  p99.9 {:.3}  max {:.3}",
+            "hit-to-WebSocket latency over {} fixes (ms): {}",
             latencies_ms.len(),
-            quantile(&latencies_ms, 0.5),
-            quantile(&latencies_ms, 0.9),
-            quantile(&latencies_ms, 0.99),
-            quantile(&latencies_ms, 0.999),
-            latencies_ms.last().copied().unwrap_or(f64::NAN),
+            percentiles(&latencies_ms, 3)
         );
         println!(
             "daemon side: receive-to-publish mean {publish_mean_us:.0} us, p99 <= {publish_p99_us:.0} us; \
              grouping+solve p99 <= {solve_p99_us:.0} us; the client was told it missed {missed} messages"
         );
+        println!("{host}");
         Ok(())
     })
 }
@@ -729,5 +822,23 @@ mod tests {
         assert_eq!(quantile(&v, 0.99), 99.0);
         assert_eq!(quantile(&v, 1.0), 100.0);
         assert!(quantile(&[], 0.5).is_nan());
+        assert_eq!(
+            percentiles(&v, 1),
+            "p50 50.0  p90 90.0  p99 99.0  p99.9 100.0  max 100.0"
+        );
+    }
+
+    #[test]
+    fn cpu_shares_come_from_the_difference_of_two_proc_stat_readings() {
+        let before =
+            CpuTimes::parse("cpu  100 0 20 800 10 0 5 15 0 0\ncpu0 1 2 3 4\n").expect("cpu line");
+        let after = CpuTimes::parse("cpu  150 10 30 900 10 0 10 45 7 0\n").expect("cpu line");
+        let s = after.since(before);
+        // busy +75 (user, nice, system, softirq), idle +100, steal +30 of 205.
+        assert!((s.busy_pct - 100.0 * 75.0 / 205.0).abs() < 1e-9);
+        assert!((s.idle_pct - 100.0 * 100.0 / 205.0).abs() < 1e-9);
+        assert!((s.steal_pct - 100.0 * 30.0 / 205.0).abs() < 1e-9);
+        assert_eq!(CpuTimes::parse("intr 5 6\n"), None);
+        assert_eq!(CpuTimes::parse("cpu  1 x 3 4\n"), None);
     }
 }

@@ -147,6 +147,34 @@ fn sum_of(text: &str, name: &str) -> f64 {
         .sum()
 }
 
+/// Every series of `name` summed by the value of its label `label`, in the
+/// exposition's order (series without the label are left out).
+fn sum_by_label(text: &str, name: &str, label: &str) -> Vec<(String, f64)> {
+    let key = format!("{label}=\"");
+    let mut out: Vec<(String, f64)> = Vec::new();
+    for l in text.lines() {
+        let Some(rest) = l.strip_prefix(name).and_then(|r| r.strip_prefix('{')) else {
+            continue;
+        };
+        let Some((labels, value)) = rest.rsplit_once("} ") else {
+            continue;
+        };
+        let (Some(v), Some(start)) = (value.trim().parse::<f64>().ok(), labels.find(&key)) else {
+            continue;
+        };
+        let tail = &labels[start + key.len()..];
+        let Some(end) = tail.find('"') else {
+            continue;
+        };
+        let which = &tail[..end];
+        match out.iter_mut().find(|(k, _)| k == which) {
+            Some((_, sum)) => *sum += v,
+            None => out.push((which.to_owned(), v)),
+        }
+    }
+    out
+}
+
 /// Resident memory of a process, MiB.
 fn rss_mib(pid: u32) -> f64 {
     std::fs::read_to_string(format!("/proc/{pid}/status"))
@@ -172,10 +200,12 @@ struct Row {
     p99_ms: f64,
     max_ms: f64,
     rss_mib: f64,
+    /// The hypervisor's share of the machine's CPU time over the interval.
+    steal_pct: f64,
 }
 
 impl Row {
-    const HEADER: [&'static str; 11] = [
+    const HEADER: [&'static str; 12] = [
         "t_s",
         "offered",
         "processed",
@@ -187,6 +217,7 @@ impl Row {
         "p99_ms",
         "max_ms",
         "rss_mib",
+        "steal_pct",
     ];
 
     fn cells(&self) -> Vec<String> {
@@ -202,6 +233,7 @@ impl Row {
             format!("{:.2}", self.p99_ms),
             format!("{:.1}", self.max_ms),
             format!("{:.1}", self.rss_mib),
+            format!("{:.1}", self.steal_pct),
         ]
     }
 }
@@ -386,6 +418,9 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     let interval = Duration::from_secs_f64(args.interval_s);
     let mut next = started + interval;
     let mut finished_at = None;
+    let mut last_text = String::new();
+    let run_cpu = crate::loadtest::CpuTimes::read();
+    let mut interval_cpu = run_cpu;
     loop {
         let now = Instant::now();
         if next > now {
@@ -397,6 +432,11 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
             finished_at = Some(Instant::now());
         }
         let text = scrape(daemon.metrics).unwrap_or_default();
+        let cpu = crate::loadtest::CpuTimes::read();
+        let steal_pct = interval_cpu
+            .zip(cpu)
+            .map_or(f64::NAN, |(a, b)| b.since(a).steal_pct);
+        interval_cpu = cpu;
         let mut lat = std::mem::take(&mut *latencies.lock().map_err(|_| anyhow::anyhow!("lock"))?);
         lat.sort_by(f64::total_cmp);
         let row = Row {
@@ -413,6 +453,7 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
             p99_ms: quantile(&lat, 0.99),
             max_ms: lat.last().copied().unwrap_or(f64::NAN),
             rss_mib: rss_mib(pid),
+            steal_pct,
         };
         println!("| {} |", row.cells().join(" | "));
         if let Some(f) = csv.as_mut() {
@@ -420,6 +461,9 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         }
         all_latencies.extend(lat);
         rows.push(row);
+        if !text.is_empty() {
+            last_text = text;
+        }
         // One more interval after the sender stops, for the queues to drain.
         if finished_at.is_some_and(|t| t.elapsed() >= interval.min(Duration::from_secs(5))) {
             break;
@@ -475,12 +519,34 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         last.rss_mib,
         rss.iter().copied().fold(f64::NAN, f64::max)
     );
+    let rejected: Vec<String> = sum_by_label(&last_text, "beamfix_hits_rejected_total", "reason")
+        .iter()
+        .filter(|(_, n)| *n > 0.0)
+        .map(|(r, n)| format!("{r} {n:.0}"))
+        .collect();
+    if !rejected.is_empty() {
+        println!("rejected by reason: {}", rejected.join(", "));
+    }
+    println!("{}", crate::loadtest::host_line(run_cpu));
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn series_are_summed_by_the_value_of_one_label() {
+        let text = "beamfix_hits_rejected_total{reason=\"stale\",transport=\"udp\"} 5\n\
+                    beamfix_hits_rejected_total{reason=\"malformed\",transport=\"udp\"} 2\n\
+                    beamfix_hits_rejected_total{reason=\"stale\",transport=\"tcp\"} 7\n\
+                    beamfix_hits_rejected_total_other{reason=\"stale\"} 100\n\
+                    beamfix_hits_rejected_total 9\n";
+        assert_eq!(
+            sum_by_label(text, "beamfix_hits_rejected_total", "reason"),
+            vec![("stale".to_owned(), 12.0), ("malformed".to_owned(), 2.0)]
+        );
+    }
 
     #[test]
     fn series_are_summed_across_labels_but_not_across_names() {
