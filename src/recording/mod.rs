@@ -567,13 +567,24 @@ mod tests {
         lines
     }
 
-    #[test]
-    fn a_recorded_run_replays_to_identical_lines() {
-        let path = temp_path("replay");
+    /// The demo scenario run for `duration_s` and recorded into a fresh file
+    /// named after `name`: the file, the scenario, its hits and the lines
+    /// recorded.
+    fn recorded_demo(
+        name: &str,
+        duration_s: f64,
+    ) -> (std::path::PathBuf, Scenario, Vec<Hit>, Vec<String>) {
+        let path = temp_path(name);
         let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
-        sc.simulation.duration_s = 120.0;
+        sc.simulation.duration_s = duration_s;
         let hits = sc.run().hits;
         let lines = record_run(&path, &sc.config, &hits);
+        (path, sc, hits, lines)
+    }
+
+    #[test]
+    fn a_recorded_run_replays_to_identical_lines() {
+        let (path, _, _, lines) = recorded_demo("replay", 120.0);
         assert!(lines.len() > 300, "{}", lines.len());
         let mut out = Vec::new();
         let s = replay(&path, &mut out).expect("replay");
@@ -586,12 +597,39 @@ mod tests {
     }
 
     #[test]
+    fn the_writer_drops_the_replay_indexes_of_an_older_recording_which_still_replays() {
+        let (path, sc, _, lines) = recorded_demo("old-indexes", 20.0);
+        let order_indexes = |conn: &rusqlite::Connection| -> i64 {
+            conn.query_row(
+                "SELECT count(*) FROM sqlite_master WHERE type = 'index' AND name LIKE '%_by_order'",
+                [],
+                |r| r.get(0),
+            )
+            .expect("count")
+        };
+        // The file as a build before the change left it.
+        let conn = rusqlite::Connection::open(&path).expect("open");
+        assert_eq!(order_indexes(&conn), 0, "a new recording has none");
+        conn.execute_batch(
+            "CREATE INDEX hits_by_order ON hits (run_id, shard, seq);
+             CREATE INDEX outputs_by_order ON outputs (run_id, shard, seq);
+             CREATE INDEX expiries_by_order ON expiries (run_id, shard, seq);",
+        )
+        .expect("old indexes");
+        assert_eq!(order_indexes(&conn), 3);
+        drop(conn);
+        drop(Store::create(&path, &sc.config.source_toml, 1, 0).expect("reopen"));
+        let conn = rusqlite::Connection::open(&path).expect("open");
+        assert_eq!(order_indexes(&conn), 0, "the writer dropped them");
+        drop(conn);
+        let s = replay(&path, &mut Vec::new()).expect("replay");
+        assert_eq!(s.mismatches, 0, "{:?}", s.examples);
+        assert_eq!(s.identical, lines.len() as u64);
+    }
+
+    #[test]
     fn a_changed_recorded_line_is_reported_as_a_mismatch() {
-        let path = temp_path("mismatch");
-        let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
-        sc.simulation.duration_s = 20.0;
-        let hits = sc.run().hits;
-        record_run(&path, &sc.config, &hits);
+        let (path, _, _, _) = recorded_demo("mismatch", 20.0);
         let conn = rusqlite::Connection::open(&path).expect("open");
         conn.execute(
             "UPDATE outputs SET line = replace(line, '\"hits\":', '\"hits\": ') WHERE id = 7",
@@ -605,11 +643,7 @@ mod tests {
 
     #[test]
     fn export_writes_the_hits_of_a_time_range_in_the_hit_format() {
-        let path = temp_path("export");
-        let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
-        sc.simulation.duration_s = 20.0;
-        let hits = sc.run().hits;
-        record_run(&path, &sc.config, &hits);
+        let (path, sc, hits, _) = recorded_demo("export", 20.0);
         let from = hits[hits.len() / 3].t_ns;
         let to = hits[2 * hits.len() / 3].t_ns;
         let mut out = Vec::new();
@@ -634,11 +668,7 @@ mod tests {
 
     #[test]
     fn size_retention_deletes_the_oldest_rows() {
-        let path = temp_path("retention");
-        let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
-        sc.simulation.duration_s = 120.0;
-        let hits = sc.run().hits;
-        record_run(&path, &sc.config, &hits);
+        let (path, sc, hits, _) = recorded_demo("retention", 120.0);
         let mut store = Store::create(&path, &sc.config.source_toml, 1, 0).expect("open");
         let before = store.live_bytes().expect("size");
         let limit = before / 2;

@@ -43,7 +43,6 @@ CREATE TABLE IF NOT EXISTS hits (
     rejected TEXT
 );
 CREATE INDEX IF NOT EXISTS hits_by_time ON hits (t_ns);
-CREATE INDEX IF NOT EXISTS hits_by_order ON hits (run_id, shard, seq);
 CREATE TABLE IF NOT EXISTS outputs (
     id INTEGER PRIMARY KEY,
     run_id INTEGER NOT NULL,
@@ -56,7 +55,6 @@ CREATE TABLE IF NOT EXISTS outputs (
     line TEXT NOT NULL
 );
 CREATE INDEX IF NOT EXISTS outputs_by_time ON outputs (t_ns);
-CREATE INDEX IF NOT EXISTS outputs_by_order ON outputs (run_id, shard, seq);
 CREATE TABLE IF NOT EXISTS expiries (
     id INTEGER PRIMARY KEY,
     run_id INTEGER NOT NULL,
@@ -65,7 +63,17 @@ CREATE TABLE IF NOT EXISTS expiries (
     recorded_wall_ns INTEGER NOT NULL,
     data_ns INTEGER NOT NULL
 );
-CREATE INDEX IF NOT EXISTS expiries_by_order ON expiries (run_id, shard, seq);
+";
+
+/// Indexes that recordings made before 2026-12-13 (fifth session) carry and
+/// that are no longer kept: `(run_id, shard, seq)` on each table, for replay.
+/// They made every recorded row cost 40 % more to write (docs/recording.md),
+/// and replay, which reads each shard once and then runs the pipeline over
+/// it, does not need them. The writer drops them from an older file it opens.
+const DROPPED_INDEXES: &str = "
+DROP INDEX IF EXISTS hits_by_order;
+DROP INDEX IF EXISTS outputs_by_order;
+DROP INDEX IF EXISTS expiries_by_order;
 ";
 
 /// Rows written by one batch, by kind.
@@ -121,6 +129,7 @@ impl Store {
         // (only a power failure can cost the last ones).
         conn.execute_batch("PRAGMA synchronous = NORMAL;")?;
         conn.execute_batch(SCHEMA)?;
+        conn.execute_batch(DROPPED_INDEXES)?;
         let versions: i64 =
             conn.query_row("SELECT count(*) FROM schema_version", [], |r| r.get(0))?;
         if versions == 0 {
