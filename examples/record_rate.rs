@@ -1,9 +1,13 @@
 //! The recorder's write cost: one million rows (half hits, half fix lines of
-//! 550 bytes, as the daemon records at 20,000 hits/s) written through
+//! 543 bytes, as the daemon records at 20,000 hits/s) written through
 //! `recording::Store::write` in batches of 10,000, into a fresh file in the
-//! temporary directory, timed. docs/recording.md quotes it.
+//! temporary directory; only the writes are timed. With `--with-replay-indexes`
+//! the file first gets the `(run_id, shard, seq)` indexes that recordings kept
+//! before the fifth session, so one build measures both. docs/recording.md
+//! quotes it.
 //!
-//! `cargo run --release --example record_rate [rows]` (default 1,000,000).
+//! `cargo run --release --example record_rate -- [--with-replay-indexes] [rows]`
+//! (default 1,000,000, rounded up to an even number: a hit and its line).
 
 use std::time::Instant;
 
@@ -15,16 +19,25 @@ use beamfix::recording::{Entry, OutputKind, Store};
 const BATCH: usize = 10_000;
 
 fn main() -> anyhow::Result<()> {
-    let rows: usize = std::env::args()
-        .nth(1)
-        .and_then(|a| a.parse().ok())
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let with_indexes = args.iter().any(|a| a == "--with-replay-indexes");
+    let rows: usize = args
+        .iter()
+        .find_map(|a| a.parse().ok())
         .unwrap_or(1_000_000);
     let config = Config::embedded_default()?;
     let path =
         std::env::temp_dir().join(format!("beamfix-record-rate-{}.sqlite", std::process::id()));
     let mut store = Store::create(&path, &config.source_toml, 2, 0)?;
+    if with_indexes {
+        rusqlite::Connection::open(&path)?.execute_batch(
+            "CREATE INDEX hits_by_order ON hits (run_id, shard, seq);
+             CREATE INDEX outputs_by_order ON outputs (run_id, shard, seq);
+             CREATE INDEX expiries_by_order ON expiries (run_id, shard, seq);",
+        )?;
+    }
     let line = format!("{{\"type\":\"fix\",\"pad\":\"{}\"}}", "x".repeat(520));
-    let started = Instant::now();
+    let mut writing = std::time::Duration::ZERO;
     let mut seq = 0_u64;
     let mut written = 0;
     while written < rows {
@@ -58,9 +71,11 @@ fn main() -> anyhow::Result<()> {
             seq += 1;
         }
         written += batch.len();
+        let started = Instant::now();
         store.write(&batch, &config.network)?;
+        writing += started.elapsed();
     }
-    let elapsed = started.elapsed().as_secs_f64();
+    let elapsed_s = writing.as_secs_f64();
     let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
     drop(store);
     for suffix in ["", "-wal", "-shm"] {
@@ -69,9 +84,10 @@ fn main() -> anyhow::Result<()> {
         let _ = std::fs::remove_file(p);
     }
     println!(
-        "record_rate: {written} rows in {elapsed:.2} s = {:.0} rows/s ({:.2} us a row); file {bytes} bytes",
-        written as f64 / elapsed,
-        elapsed * 1e6 / written as f64
+        "record_rate{}: {written} rows written in {elapsed_s:.2} s = {:.0} rows/s ({:.2} us a row); file {bytes} bytes",
+        if with_indexes { " --with-replay-indexes" } else { "" },
+        written as f64 / elapsed_s,
+        elapsed_s * 1e6 / written as f64
     );
     Ok(())
 }

@@ -1,5 +1,5 @@
-//! How long this machine's CPUs stop: one thread per core, pinned by the
-//! scheduler's spreading rather than by affinity, reads the monotonic clock in a
+//! How long this machine's CPUs stop: one thread per core (left to the
+//! scheduler, which spreads them; not pinned) reads the monotonic clock in a
 //! tight loop for a fixed time and counts the gaps between two readings, by
 //! length. On bare metal the gaps are interrupts (microseconds); on a virtual
 //! machine whose host is busy they include whole milliseconds during which the
@@ -10,12 +10,12 @@
 //! every core busy while it runs: run it alone.
 //!
 //! `cargo run --release --example vcpu_gaps -- wake [gap_us]` measures the other
-//! cost of a virtual machine: waking a thread that sleeps. A sender waits
-//! `gap_us` (default 200, long enough for the sleeper's core to go idle), then
-//! unparks the sleeper, 20,000 times; the sleeper notes how long each wake took
-//! (an unpark that finds it still awake is not a wake-up, and is not counted).
-//! The daemon pays this at each hand-over of a hit between threads (socket task,
-//! engine, WebSocket task) when the next thread's core sat idle.
+//! cost of a virtual machine: waking a thread that sleeps. 20,000 times, a
+//! sender waits until the sleeper has noted the previous wake-up, then `gap_us`
+//! more (default 200, long enough for the sleeper's core to go idle), then
+//! unparks it; the sleeper notes how long the wake took. The daemon pays this at
+//! each hand-over of a hit between threads (socket task, engine, WebSocket task)
+//! when the next thread's core sat idle.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -56,32 +56,37 @@ fn probe(run: Duration) -> Gaps {
 /// Wake-up latencies of a parked thread, microseconds, sorted.
 fn wake_latencies_us(gap: Duration, rounds: usize) -> Vec<f64> {
     let epoch = Instant::now();
+    let now_ns = move || u64::try_from(epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
+    // The send instant of the current wake-up, and the last one the sleeper
+    // noted: the sender starts the next gap only once the two agree, so a slow
+    // wake is never overtaken by the next.
     let sent_ns = Arc::new(AtomicU64::new(0));
+    let noted_ns = Arc::new(AtomicU64::new(0));
     let done = Arc::new(AtomicBool::new(false));
     let sleeper = {
-        let (sent_ns, done) = (sent_ns.clone(), done.clone());
+        let (sent_ns, noted_ns, done) = (sent_ns.clone(), noted_ns.clone(), done.clone());
         std::thread::spawn(move || {
-            let mut seen = 0_u64;
             let mut out = Vec::with_capacity(rounds);
             while !done.load(Ordering::Acquire) {
                 std::thread::park();
                 let sent = sent_ns.load(Ordering::Acquire);
-                if sent != seen {
-                    seen = sent;
-                    let now = u64::try_from(epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
-                    out.push(now.saturating_sub(sent) as f64 / 1e3);
+                if sent != noted_ns.load(Ordering::Relaxed) {
+                    out.push(now_ns().saturating_sub(sent) as f64 / 1e3);
+                    noted_ns.store(sent, Ordering::Release);
                 }
             }
             out
         })
     };
     for _ in 0..rounds {
+        while noted_ns.load(Ordering::Acquire) != sent_ns.load(Ordering::Relaxed) {
+            std::hint::spin_loop();
+        }
         let due = Instant::now() + gap;
         while Instant::now() < due {
             std::hint::spin_loop();
         }
-        let now = u64::try_from(epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
-        sent_ns.store(now.max(1), Ordering::Release);
+        sent_ns.store(now_ns().max(1), Ordering::Release);
         sleeper.thread().unpark();
     }
     done.store(true, Ordering::Release);

@@ -259,9 +259,9 @@ pub fn kernel_udp_drops(port: u16) -> Option<u64> {
 /// of whole milliseconds in any latency figure taken there.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CpuTimes {
-    busy: u64,
-    idle: u64,
-    steal: u64,
+    busy_ticks: u64,
+    idle_ticks: u64,
+    steal_ticks: u64,
 }
 
 /// Shares of the CPU time between two [`CpuTimes`] readings, percent.
@@ -286,9 +286,9 @@ impl CpuTimes {
             .ok()?;
         let at = |i: usize| v.get(i).copied().unwrap_or(0);
         (v.len() >= 4).then(|| Self {
-            busy: at(0) + at(1) + at(2) + at(5) + at(6),
-            idle: at(3) + at(4),
-            steal: at(7),
+            busy_ticks: at(0) + at(1) + at(2) + at(5) + at(6),
+            idle_ticks: at(3) + at(4),
+            steal_ticks: at(7),
         })
     }
 
@@ -301,9 +301,9 @@ impl CpuTimes {
     /// The shares of the time from `earlier` to `self`.
     #[must_use]
     pub fn since(self, earlier: Self) -> CpuShares {
-        let busy = self.busy.saturating_sub(earlier.busy) as f64;
-        let idle = self.idle.saturating_sub(earlier.idle) as f64;
-        let steal = self.steal.saturating_sub(earlier.steal) as f64;
+        let busy = self.busy_ticks.saturating_sub(earlier.busy_ticks) as f64;
+        let idle = self.idle_ticks.saturating_sub(earlier.idle_ticks) as f64;
+        let steal = self.steal_ticks.saturating_sub(earlier.steal_ticks) as f64;
         let total = (busy + idle + steal).max(1.0);
         CpuShares {
             busy_pct: 100.0 * busy / total,
@@ -830,14 +830,16 @@ mod tests {
 
     #[test]
     fn cpu_shares_come_from_the_difference_of_two_proc_stat_readings() {
+        // user nice system idle iowait irq softirq steal guest guest_nice
         let before =
-            CpuTimes::parse("cpu  100 0 20 800 10 0 5 15 0 0\ncpu0 1 2 3 4\n").expect("cpu line");
-        let after = CpuTimes::parse("cpu  150 10 30 900 10 0 10 45 7 0\n").expect("cpu line");
+            CpuTimes::parse("cpu  100 0 20 800 10 1 5 15 0 0\ncpu0 1 2 3 4\n").expect("cpu line");
+        let after = CpuTimes::parse("cpu  150 10 30 900 14 3 10 45 7 0\n").expect("cpu line");
         let s = after.since(before);
-        // busy +75 (user, nice, system, softirq), idle +100, steal +30 of 205.
-        assert!((s.busy_pct - 100.0 * 75.0 / 205.0).abs() < 1e-9);
-        assert!((s.idle_pct - 100.0 * 100.0 / 205.0).abs() < 1e-9);
-        assert!((s.steal_pct - 100.0 * 30.0 / 205.0).abs() < 1e-9);
+        // busy +77 (user 50, nice 10, system 10, irq 2, softirq 5), idle +104
+        // (idle 100, iowait 4), steal +30, of 211; guest is part of user.
+        assert!((s.busy_pct - 100.0 * 77.0 / 211.0).abs() < 1e-9);
+        assert!((s.idle_pct - 100.0 * 104.0 / 211.0).abs() < 1e-9);
+        assert!((s.steal_pct - 100.0 * 30.0 / 211.0).abs() < 1e-9);
         assert_eq!(CpuTimes::parse("intr 5 6\n"), None);
         assert_eq!(CpuTimes::parse("cpu  1 x 3 4\n"), None);
     }

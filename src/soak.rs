@@ -159,10 +159,15 @@ fn sum_by_label(text: &str, name: &str, label: &str) -> Vec<(String, f64)> {
         let Some((labels, value)) = rest.rsplit_once("} ") else {
             continue;
         };
-        let (Some(v), Some(start)) = (value.trim().parse::<f64>().ok(), labels.find(&key)) else {
+        // The label itself, not one whose name ends in it (`drop_reason`).
+        let start = labels
+            .strip_prefix(key.as_str())
+            .map(|_| key.len())
+            .or_else(|| labels.find(&format!(",{key}")).map(|i| i + 1 + key.len()));
+        let (Some(v), Some(start)) = (value.trim().parse::<f64>().ok(), start) else {
             continue;
         };
-        let tail = &labels[start + key.len()..];
+        let tail = &labels[start..];
         let Some(end) = tail.find('"') else {
             continue;
         };
@@ -540,11 +545,13 @@ mod tests {
         let text = "beamfix_hits_rejected_total{reason=\"stale\",transport=\"udp\"} 5\n\
                     beamfix_hits_rejected_total{reason=\"malformed\",transport=\"udp\"} 2\n\
                     beamfix_hits_rejected_total{reason=\"stale\",transport=\"tcp\"} 7\n\
+                    beamfix_hits_rejected_total{transport=\"tcp\",reason=\"stale\"} 1\n\
+                    beamfix_hits_rejected_total{drop_reason=\"x\"} 50\n\
                     beamfix_hits_rejected_total_other{reason=\"stale\"} 100\n\
                     beamfix_hits_rejected_total 9\n";
         assert_eq!(
             sum_by_label(text, "beamfix_hits_rejected_total", "reason"),
-            vec![("stale".to_owned(), 12.0), ("malformed".to_owned(), 2.0)]
+            vec![("stale".to_owned(), 13.0), ("malformed".to_owned(), 2.0)]
         );
     }
 

@@ -601,7 +601,8 @@ mod tests {
         let (path, sc, _, lines) = recorded_demo("old-indexes", 20.0);
         let order_indexes = |conn: &rusqlite::Connection| -> i64 {
             conn.query_row(
-                "SELECT count(*) FROM sqlite_master WHERE type = 'index' AND name LIKE '%_by_order'",
+                "SELECT count(*) FROM sqlite_master WHERE type = 'index' AND name IN \
+                 ('hits_by_order', 'outputs_by_order', 'expiries_by_order')",
                 [],
                 |r| r.get(0),
             )

@@ -65,11 +65,12 @@ CREATE TABLE IF NOT EXISTS expiries (
 );
 ";
 
-/// Indexes that recordings made before 2026-12-13 (fifth session) carry and
+/// Indexes that recordings made before the fifth session's change carry and
 /// that are no longer kept: `(run_id, shard, seq)` on each table, for replay.
-/// They made every recorded row cost 40 % more to write (docs/recording.md),
-/// and replay, which reads each shard once and then runs the pipeline over
-/// it, does not need them. The writer drops them from an older file it opens.
+/// With them a recorded row cost about 40 % more to write (docs/recording.md);
+/// without them replay scans each table once per shard of each run and sorts
+/// the shard's rows, which costs it little beside running the pipeline over
+/// them. The writer drops them from an older file it opens.
 const DROPPED_INDEXES: &str = "
 DROP INDEX IF EXISTS hits_by_order;
 DROP INDEX IF EXISTS outputs_by_order;
