@@ -7,6 +7,9 @@ use clap::Parser;
 
 use beamfix::cli::{self, BenchCommand, Cli, Command};
 
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn init_tracing(json: bool) {
     let filter = tracing_subscriber::EnvFilter::try_from_env("BEAMFIX_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
