@@ -7,6 +7,9 @@ use clap::Parser;
 
 use beamfix::cli::{self, BenchCommand, Cli, Command};
 
+/// mimalloc rather than glibc's malloc: the daemon allocates small strings and
+/// events for every hit on several threads, and mimalloc halved its latency
+/// tail (docs/dependencies.md).
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
