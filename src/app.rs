@@ -732,7 +732,11 @@ impl EngineDriver {
 
     fn expire(&mut self) {
         let wall_ns = wall_clock_ns();
+        let started = Instant::now();
         let gone = self.engine.expire(self.clock.now_ns(), wall_ns);
+        self.metrics
+            .expire_seconds
+            .observe(started.elapsed().as_secs_f64());
         if let (Some(recorder), Some(data_ns)) = (&self.recorder, self.engine.take_core_expiry()) {
             recorder.record(crate::recording::Entry::Expiry {
                 shard: self.shard,

@@ -31,6 +31,8 @@ pub struct Metrics {
     pub track_updates: IntCounterVec,
     pub tracks_expired: IntCounter,
     pub solve_seconds: Histogram,
+    /// An engine's once-a-second expiry pass, during which it handles no hit.
+    pub expire_seconds: Histogram,
     pub hit_to_publish_seconds: Histogram,
     pub fix_drms_meters: Histogram,
     pub vessels_active: IntGauge,
@@ -138,6 +140,11 @@ impl Metrics {
                 "solve_seconds",
                 "Time the pipeline took per hit that completed a window (grouping and solving).",
                 exponential_buckets(1e-6, 2.0, 18)?
+            )?),
+            expire_seconds: reg!(histogram(
+                "expire_seconds",
+                "Time an engine's expiry pass took (once a second per engine; no hit is handled meanwhile).",
+                exponential_buckets(1e-5, 2.0, 16)?
             )?),
             hit_to_publish_seconds: reg!(histogram(
                 "hit_to_publish_seconds",
@@ -284,6 +291,7 @@ mod tests {
         m.transport(Transport::Udp).received.inc();
         m.reject(Transport::Tcp, "malformed");
         m.solve_seconds.observe(1e-5);
+        m.expire_seconds.observe(3e-3);
         m.queue_depth.with_label_values(&["hits"]).set(3);
         let text = m.render();
         assert!(text.contains("beamfix_hits_received_total{transport=\"udp\"} 1"));
@@ -291,6 +299,7 @@ mod tests {
             text.contains("beamfix_hits_rejected_total{reason=\"malformed\",transport=\"tcp\"} 1")
         );
         assert!(text.contains("beamfix_solve_seconds_bucket"));
+        assert!(text.contains("beamfix_expire_seconds_count 1"));
         assert!(text.contains("beamfix_queue_depth{queue=\"hits\"} 3"));
     }
 

@@ -532,6 +532,13 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     if !rejected.is_empty() {
         println!("rejected by reason: {}", rejected.join(", "));
     }
+    let passes = sum_of(&last_text, "beamfix_expire_seconds_count");
+    if passes > 0.0 {
+        println!(
+            "engine expiry passes: {passes:.0}, mean {:.2} ms (beamfix_expire_seconds; no hit is handled during one)",
+            sum_of(&last_text, "beamfix_expire_seconds_sum") / passes * 1e3
+        );
+    }
     println!("{}", crate::loadtest::host_line(run_cpu));
     Ok(())
 }
