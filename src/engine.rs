@@ -7,10 +7,11 @@
 //! nothing here locks. Process time (`now_ns`) is an argument; data time is the
 //! hits' own.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
 use crate::config::Config;
+use crate::deadline::Deadlines;
 use crate::model::{EmitterId, Hit};
 use crate::pipeline::{Fix, NoFix, Output, Pipeline};
 use crate::sensor_status::{SensorStatus, SensorView};
@@ -53,6 +54,27 @@ struct VesselState {
     last_activity_ns: i64,
     /// Listed in `Engine::dirty` since the last snapshot.
     dirty: bool,
+    /// The instant this vessel is queued at in `Engine::deadlines`.
+    queued_ns: i64,
+}
+
+/// The state of `emitter`, made if it is new and queued to expire `limit_ns`
+/// after `now_ns` (its activity now).
+fn vessel<'a>(
+    vessels: &'a mut HashMap<EmitterId, VesselState>,
+    deadlines: &mut Deadlines<EmitterId>,
+    emitter: &EmitterId,
+    now_ns: i64,
+    limit_ns: i64,
+) -> &'a mut VesselState {
+    vessels.entry(emitter.clone()).or_insert_with(|| {
+        let queued_ns = now_ns.saturating_add(limit_ns);
+        deadlines.schedule(emitter.clone(), queued_ns);
+        VesselState {
+            queued_ns,
+            ..VesselState::default()
+        }
+    })
 }
 
 /// A vessel as the REST API and new WebSocket clients see it.
@@ -145,6 +167,8 @@ pub struct Engine {
     tracker: Tracker,
     sensors: SensorStatus,
     vessels: HashMap<EmitterId, VesselState>,
+    /// When vessels without a track may expire.
+    deadlines: Deadlines<EmitterId>,
     /// Vessels changed since the last snapshot (each listed once, by its flag).
     dirty: Vec<EmitterId>,
     removed: Vec<EmitterId>,
@@ -168,6 +192,7 @@ impl Engine {
             tracker: Tracker::new(config.tracking.clone()),
             sensors: SensorStatus::new(config.network.len(), offline_after_ns),
             vessels: HashMap::new(),
+            deadlines: Deadlines::default(),
             dirty: Vec::new(),
             removed: Vec::new(),
             round: Vec::new(),
@@ -203,7 +228,13 @@ impl Engine {
                 let track = self
                     .tracker
                     .update(&emitter, &Measurement::from_fix(&fix), now_ns);
-                let v = self.vessels.entry(emitter.clone()).or_default();
+                let v = vessel(
+                    &mut self.vessels,
+                    &mut self.deadlines,
+                    &emitter,
+                    now_ns,
+                    self.config.tracking.expire_after_ns,
+                );
                 v.fixes += 1;
                 v.last_activity_ns = now_ns;
                 v.last_fix = Some(Arc::new(fix));
@@ -215,7 +246,13 @@ impl Engine {
             }
             Ok(Output::NoFix(nofix)) => {
                 let emitter = nofix.emitter.clone();
-                let v = self.vessels.entry(emitter.clone()).or_default();
+                let v = vessel(
+                    &mut self.vessels,
+                    &mut self.deadlines,
+                    &emitter,
+                    now_ns,
+                    self.config.tracking.expire_after_ns,
+                );
                 v.nofixes += 1;
                 v.last_activity_ns = now_ns;
                 v.last_nofix = Some(Arc::new(nofix));
@@ -281,27 +318,28 @@ impl Engine {
                 self.core_expired_at_ns = Some(newest.min(cap));
             }
         }
+        // A vessel whose track expired goes with it (its tombstone is sent);
+        // one without a track goes when it has been silent as long.
         let mut gone = self.tracker.expire(now_ns);
+        for emitter in &gone {
+            self.vessels.remove(emitter);
+        }
         let limit = self.config.tracking.expire_after_ns;
         let tracker = &self.tracker;
-        // A set: a whole fleet can expire in one tick (the soak's rounds do), and
-        // a list searched once per vessel made that quadratic.
-        let expired_tracks: HashSet<&EmitterId> = gone.iter().collect();
-        let mut trackless = Vec::new();
-        self.vessels.retain(|emitter, v| {
-            // A vessel whose track expired goes with it (its tombstone is sent);
-            // one that never had a track goes when it has been silent as long.
-            if expired_tracks.contains(emitter) {
-                return false;
-            }
-            let keep = tracker.get(emitter).is_some()
-                || now_ns.saturating_sub(v.last_activity_ns) <= limit;
-            if !keep {
-                trackless.push(emitter.clone());
-            }
-            keep
-        });
-        gone.extend(trackless);
+        self.deadlines.expire(
+            &mut self.vessels,
+            now_ns,
+            |v| &mut v.queued_ns,
+            |emitter, v| {
+                Some(if tracker.get(emitter).is_some() {
+                    // Goes with its track; looked at again a timeout from now.
+                    now_ns.saturating_add(limit)
+                } else {
+                    v.last_activity_ns.saturating_add(limit)
+                })
+            },
+            |emitter, _| gone.push(emitter),
+        );
         // A removed vessel still listed as dirty is skipped by the snapshot.
         self.removed.extend(gone.iter().cloned());
         gone
@@ -508,6 +546,7 @@ mod tests {
     fn the_pure_modules_use_no_runtime_and_read_no_clock() {
         let sources = [
             ("engine.rs", include_str!("engine.rs")),
+            ("deadline.rs", include_str!("deadline.rs")),
             ("tracker.rs", include_str!("tracker.rs")),
             ("sensor_status.rs", include_str!("sensor_status.rs")),
             ("integrity.rs", include_str!("integrity.rs")),

@@ -17,6 +17,9 @@
 //! - [`api_access`]: API scopes (read, admin) by bearer token, CORS origins,
 //!   `[api]` (pure).
 //! - [`sweep`]: per-emitter grouping of hits into windows, online period estimate.
+//! - [`deadline`]: expiry that touches only the entries due (a min-heap of
+//!   expiry instants beside a map), used by the grouper, pipeline, tracker and
+//!   engine.
 //! - [`solver`]: the paper's method, weighted least squares, Cramér–Rao bound.
 //! - [`pipeline`]: grouping + solving as one state machine (hits in, fixes out).
 //! - [`integrity`]: per-sensor health across fixes and vessels; a sensor whose
@@ -62,7 +65,7 @@
 //!
 //! # Architecture invariants
 //!
-//! - The core (`model`, `config` once parsed, `wire`, `sweep`, `solver`,
+//! - The core (`model`, `config` once parsed, `wire`, `sweep`, `deadline`, `solver`,
 //!   `pipeline`, `integrity`, `sim`, `evaluate`) does no I/O, reads no clock and does not depend
 //!   on tokio: time is the hits' own, passed in.
 //! - Degenerate geometry is a value ([`solver::SolveError`]), never NaN, infinity or
@@ -78,6 +81,7 @@ pub mod app;
 pub mod auth;
 pub mod cli;
 pub mod config;
+pub mod deadline;
 pub mod engine;
 pub mod evaluate;
 pub mod feed;

@@ -2,12 +2,14 @@
 //! no-fixes out. `beamfix locate` drives it from a file, the daemon from sockets;
 //! both call exactly this code.
 
+use std::collections::hash_map::Entry;
 use std::collections::HashMap;
 use std::sync::Arc;
 
 use nalgebra::Vector2;
 
 use crate::config::{Config, Method};
+use crate::deadline::Deadlines;
 use crate::integrity::IntegrityMonitor;
 use crate::model::{EmitterId, Hit, SensorIndex, NS_PER_S};
 use crate::solver::{self, Hint, Observation, RatePrior, Solution, SolveError, Window};
@@ -138,6 +140,20 @@ impl AntennaRate {
 struct EmitterMemory {
     last_fix: Option<LastFix>,
     antenna: AntennaRate,
+    /// The instant this memory is queued at in `Pipeline::memory_deadlines`.
+    queued_ns: i64,
+}
+
+impl EmitterMemory {
+    /// Data time after which nothing here is of use: neither the fix nor the
+    /// antenna's samples (a never-sampled antenna's `t_ns` is 0) is younger than
+    /// twice the emitter timeout. It may move earlier when a late window's fix
+    /// replaces a newer one; the memory then goes a little late, which changes
+    /// no fix, because stale parts are ignored where they are read.
+    fn expires_at_ns(&self, stale_ns: i64) -> i64 {
+        let fix_ns = self.last_fix.map_or(i64::MIN, |f| f.t_ns);
+        fix_ns.max(self.antenna.t_ns).saturating_add(stale_ns)
+    }
 }
 
 /// Grouping plus solving, per emitter.
@@ -147,6 +163,7 @@ pub struct Pipeline {
     method: Method,
     grouper: Grouper,
     memory: HashMap<EmitterId, EmitterMemory>,
+    memory_deadlines: Deadlines<EmitterId>,
     utm_zone: Arc<str>,
     obs: Vec<Observation>,
     scratch: Vec<Observation>,
@@ -173,6 +190,7 @@ impl Pipeline {
             method,
             config,
             memory: HashMap::new(),
+            memory_deadlines: Deadlines::default(),
             utm_zone,
             obs: Vec::new(),
             scratch: Vec::new(),
@@ -208,23 +226,22 @@ impl Pipeline {
     }
 
     /// Forgets emitters silent since `now_ns - emitter_timeout`; returns how many.
+    ///
+    /// Memories of fixes and antennas older than twice the timeout go in the same
+    /// pass, and only in a pass that forgot emitters: the recording keeps exactly
+    /// those passes for replay, so a replay forgets the same memories at the same
+    /// hits.
     pub fn expire(&mut self, now_ns: i64) -> usize {
         let n = self.grouper.expire(now_ns);
         if n > 0 {
-            let timeout = self.config.grouping.emitter_timeout_ns;
-            self.memory.retain(|_, m| {
-                let fix_live = m
-                    .last_fix
-                    .is_some_and(|f| now_ns.saturating_sub(f.t_ns) <= 2 * timeout);
-                let antenna_live = now_ns.saturating_sub(m.antenna.t_ns) <= 2 * timeout;
-                if !fix_live {
-                    m.last_fix = None;
-                }
-                if !antenna_live {
-                    m.antenna = AntennaRate::default();
-                }
-                fix_live || antenna_live
-            });
+            let stale_ns = 2 * self.config.grouping.emitter_timeout_ns;
+            self.memory_deadlines.expire(
+                &mut self.memory,
+                now_ns,
+                |m| &mut m.queued_ns,
+                |_, m| Some(m.expires_at_ns(stale_ns)),
+                |_, _| {},
+            );
         }
         n
     }
@@ -262,10 +279,29 @@ impl Pipeline {
             t_s: (h.t_ns - t_ref_ns) as f64 / NS_PER_S,
             sigma_s: net.timing_sigma_s[h.sensor.get()],
         }));
-        let memory = self.memory.entry(view.emitter.clone()).or_default();
+        // What is older than twice the emitter timeout is not used, whether or
+        // not an expiry pass has removed it yet.
+        let stale_ns = 2 * self.config.grouping.emitter_timeout_ns;
+        let memory = match self.memory.entry(view.emitter.clone()) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => {
+                let queued_ns = t_ref_ns.saturating_add(stale_ns);
+                self.memory_deadlines.schedule(e.key().clone(), queued_ns);
+                e.insert(EmitterMemory {
+                    queued_ns,
+                    ..EmitterMemory::default()
+                })
+            }
+        };
+        if memory.antenna.information > 0.0
+            && t_ref_ns.saturating_sub(memory.antenna.t_ns) > stale_ns
+        {
+            memory.antenna = AntennaRate::default();
+        }
         let hint = memory.last_fix.and_then(|f| {
             let dt_s = (t_ref_ns - f.t_ns) as f64 / NS_PER_S;
-            (dt_s.abs() < 3.0 * view.period_s).then(|| Hint {
+            let fresh = t_ref_ns.saturating_sub(f.t_ns) <= stale_ns;
+            (fresh && dt_s.abs() < 3.0 * view.period_s).then(|| Hint {
                 position_m: f.position_m + f.velocity_mps * dt_s,
                 velocity_mps: f.velocity_mps,
                 turn_rate_rad_s: f.turn_rate_rad_s,

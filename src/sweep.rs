@@ -7,10 +7,12 @@
 //! rotation. A hit that arrives late (within the reorder window) is stored for
 //! later windows but completes none, so no window is solved twice.
 
+use std::collections::hash_map::Entry;
 use std::collections::{HashMap, VecDeque};
 
 use crate::admission::TokenBucket;
 use crate::config::{GroupingConfig, RadarConfig};
+use crate::deadline::Deadlines;
 use crate::model::{EmitterId, Hit, SensorIndex, NS_PER_S};
 
 /// Share of a period by which rotation slots stop short of a whole rotation, so
@@ -196,8 +198,11 @@ impl PeriodEstimator {
 
 #[derive(Debug, Clone, Default)]
 struct EmitterState {
-    /// Time-sorted.
+    /// Time-sorted. Its newest hit only ever moves later, so the emitter's
+    /// expiry instant does too (what [`Deadlines`] needs).
     history: VecDeque<StoredHit>,
+    /// The instant this emitter is queued at in `Grouper::deadlines`.
+    queued_ns: i64,
     period: PeriodEstimator,
     /// Hit budget on the emitter's own clock (made at its first hit).
     budget: Option<TokenBucket>,
@@ -233,6 +238,7 @@ pub struct Grouper {
     grouping: GroupingConfig,
     radar: RadarConfig,
     emitters: HashMap<EmitterId, EmitterState>,
+    deadlines: Deadlines<EmitterId>,
     /// Output buffer reused across windows.
     window: Vec<StoredHit>,
     limits: Option<EmitterLimits>,
@@ -246,6 +252,7 @@ impl Grouper {
             grouping,
             radar,
             emitters: HashMap::new(),
+            deadlines: Deadlines::default(),
             window: Vec::new(),
             limits: None,
             evicted: 0,
@@ -298,15 +305,18 @@ impl Grouper {
 
     /// Forgets emitters whose newest hit is older than `now_ns` minus the timeout.
     /// Returns how many were forgotten.
+    /// Touches only the emitters that are due ([`Deadlines`]).
     pub fn expire(&mut self, now_ns: i64) -> usize {
-        let before = self.emitters.len();
         let timeout = self.grouping.emitter_timeout_ns;
-        self.emitters.retain(|_, st| {
-            st.history
-                .back()
-                .is_some_and(|h| now_ns.saturating_sub(h.t_ns) <= timeout)
-        });
-        before - self.emitters.len()
+        let mut forgotten = 0;
+        self.deadlines.expire(
+            &mut self.emitters,
+            now_ns,
+            |st| &mut st.queued_ns,
+            |_, st| st.history.back().map(|h| h.t_ns.saturating_add(timeout)),
+            |_, _| forgotten += 1,
+        );
+        forgotten
     }
 
     /// Adds a hit; when it completes a window, returns the window.
@@ -318,7 +328,20 @@ impl Grouper {
                 self.evict_stalest();
             }
         }
-        let st = self.emitters.entry(hit.emitter.clone()).or_default();
+        let st = match self.emitters.entry(hit.emitter.clone()) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => {
+                // Queued at the expiry this hit gives it. Should the hit be
+                // rejected, the emitter has no hit and goes when that comes
+                // rather than at the next pass, the same in a replay.
+                let queued_ns = hit.t_ns.saturating_add(self.grouping.emitter_timeout_ns);
+                self.deadlines.schedule(e.key().clone(), queued_ns);
+                e.insert(EmitterState {
+                    queued_ns,
+                    ..EmitterState::default()
+                })
+            }
+        };
         let newest = st.history.back().map(|h| h.t_ns);
         if let Some(newest) = newest {
             let late = newest - hit.t_ns;
@@ -565,6 +588,49 @@ mod tests {
     fn silent_emitters_expire() {
         let mut g = grouper(2);
         let _ = g.push(&hit(0, 0));
+        assert_eq!(g.expire(59_000_000_000), 0);
+        assert_eq!(g.expire(61_000_000_000), 1);
+        assert_eq!(g.emitters(), 0);
+    }
+
+    #[test]
+    fn each_pass_forgets_exactly_the_emitters_silent_for_the_timeout() {
+        let mut g = grouper(2);
+        let timeout_ns = 60_000_000_000;
+        let s = 1_000_000_000;
+        // Emitter k sends one hit a second until second 10 k, then stops; a
+        // pass a second sees it through.
+        let mut newest: HashMap<EmitterId, i64> = HashMap::new();
+        for second in 0..200_i64 {
+            for k in 0..8_i64 {
+                if second <= 10 * k {
+                    let emitter = EmitterId::new(&format!("E{k}"));
+                    let t_ns = second * s + k;
+                    let mut h = hit(u16::try_from(second % 4).unwrap_or(0), t_ns);
+                    h.emitter = emitter.clone();
+                    let _ = g.push(&h);
+                    newest.insert(emitter, t_ns);
+                }
+            }
+            let now_ns = second * s + s / 2;
+            let before = newest.len();
+            newest.retain(|_, t| now_ns - *t <= timeout_ns);
+            assert_eq!(g.expire(now_ns), before - newest.len(), "at {second} s");
+            assert_eq!(g.emitters(), newest.len(), "at {second} s");
+        }
+        assert_eq!(g.emitters(), 0);
+    }
+
+    #[test]
+    fn an_emitter_whose_first_hit_is_rejected_goes_a_timeout_later() {
+        let mut g = grouper(2).with_limits(EmitterLimits {
+            max_emitters: 10,
+            max_hits_per_s: 1.0,
+            burst_hits: 0.0,
+        });
+        let rejected = g.push(&hit(0, 0));
+        assert!(rejected.is_err(), "{rejected:?}");
+        assert_eq!(g.emitters(), 1);
         assert_eq!(g.expire(59_000_000_000), 0);
         assert_eq!(g.expire(61_000_000_000), 1);
         assert_eq!(g.emitters(), 0);

@@ -23,6 +23,7 @@ use std::sync::Arc;
 use nalgebra::{Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
 
 use crate::config::TrackingConfig;
+use crate::deadline::Deadlines;
 use crate::model::{EmitterId, NS_PER_S};
 use crate::pipeline::Fix;
 use crate::solver::geometry::{bearing, drms, ellipse95, Ellipse};
@@ -282,11 +283,21 @@ impl VesselTrack {
     }
 }
 
+/// A track and the instant it is queued at in `Tracker::deadlines`.
+#[derive(Debug)]
+struct Slot {
+    track: VesselTrack,
+    queued_ns: i64,
+}
+
 /// Every vessel's track.
 #[derive(Debug)]
 pub struct Tracker {
     config: TrackingConfig,
-    tracks: HashMap<EmitterId, VesselTrack>,
+    tracks: HashMap<EmitterId, Slot>,
+    /// Expiry instants: `updated_at_ns` only moves later (process time), as
+    /// [`Deadlines`] needs.
+    deadlines: Deadlines<EmitterId>,
 }
 
 impl Tracker {
@@ -295,6 +306,7 @@ impl Tracker {
         Self {
             config,
             tracks: HashMap::new(),
+            deadlines: Deadlines::default(),
         }
     }
 
@@ -315,11 +327,11 @@ impl Tracker {
 
     #[must_use]
     pub fn get(&self, emitter: &EmitterId) -> Option<&VesselTrack> {
-        self.tracks.get(emitter)
+        self.tracks.get(emitter).map(|s| &s.track)
     }
 
     pub fn iter(&self) -> impl Iterator<Item = (&EmitterId, &VesselTrack)> {
-        self.tracks.iter()
+        self.tracks.iter().map(|(e, s)| (e, &s.track))
     }
 
     /// Whether a track has gone without an update for longer than `stale_after`.
@@ -331,9 +343,12 @@ impl Tracker {
     /// Feeds one fix of `emitter`, received at process time `now_ns`.
     pub fn update(&mut self, emitter: &EmitterId, m: &Measurement, now_ns: i64) -> UpdateKind {
         let config = &self.config;
-        let Some(track) = self.tracks.get_mut(emitter) else {
+        let Some(Slot { track, .. }) = self.tracks.get_mut(emitter) else {
             let track = start(config, m, now_ns);
-            self.tracks.insert(emitter.clone(), track);
+            let queued_ns = now_ns.saturating_add(config.expire_after_ns);
+            self.deadlines.schedule(emitter.clone(), queued_ns);
+            self.tracks
+                .insert(emitter.clone(), Slot { track, queued_ns });
             return UpdateKind::Started;
         };
         let dt_s = (m.t_ns - track.estimate.t_ns) as f64 / NS_PER_S;
@@ -388,13 +403,13 @@ impl Tracker {
     pub fn expire(&mut self, now_ns: i64) -> Vec<EmitterId> {
         let limit = self.config.expire_after_ns;
         let mut gone = Vec::new();
-        self.tracks.retain(|emitter, track| {
-            let keep = track.age_ns(now_ns) <= limit;
-            if !keep {
-                gone.push(emitter.clone());
-            }
-            keep
-        });
+        self.deadlines.expire(
+            &mut self.tracks,
+            now_ns,
+            |s| &mut s.queued_ns,
+            |_, s| Some(s.track.updated_at_ns.saturating_add(limit)),
+            |emitter, _| gone.push(emitter),
+        );
         gone
     }
 }
