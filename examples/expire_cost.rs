@@ -7,10 +7,10 @@
 //! stage and one with every track due (a fleet that fell silent at once). Figures go to docs/performance.md.
 
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use beamfix::engine::Engine;
+use beamfix::engine::{Engine, Snapshot};
 
 const S: i64 = 1_000_000_000;
 
@@ -36,6 +36,52 @@ fn main() -> Result<()> {
             engine
         })
         .collect();
+    // Snapshot rounds as the daemon takes them: 32 vessels a step, the latest
+    // snapshot held (the watch channel), the replaced one handed back.
+    {
+        let mut engine = Engine::new(Arc::clone(&config));
+        let thirds = [
+            hits.len() - vessels * 6,
+            hits.len() - vessels * 3,
+            hits.len(),
+        ];
+        let mut held = Arc::new(Snapshot::default());
+        let mut from = 0;
+        for (round, to) in thirds.into_iter().enumerate() {
+            for h in &hits[from..to] {
+                engine.push(h, h.t_ns, h.t_ns);
+            }
+            from = to;
+            let started = Instant::now();
+            let mut times = Vec::new();
+            let next = loop {
+                let t = Instant::now();
+                let s = engine.snapshot_step(0, 32);
+                times.push(t.elapsed());
+                if let Some(s) = s {
+                    break s;
+                }
+            };
+            let took = started.elapsed();
+            times.sort_unstable();
+            let steps = times.len();
+            let longest = times.last().copied().unwrap_or(Duration::ZERO);
+            let p99 = times[steps * 99 / 100];
+            let t = Instant::now();
+            let replaced = std::mem::replace(&mut held, Arc::new(next));
+            engine.recycle(replaced);
+            println!(
+                "snapshot round {}: {:.2} ms in {steps} steps, p99 step {:.3} ms, longest {:.3} ms, handing back the replaced one {:.3} ms, {} vessels, {} copies so far",
+                round + 1,
+                took.as_secs_f64() * 1e3,
+                p99.as_secs_f64() * 1e3,
+                longest.as_secs_f64() * 1e3,
+                t.elapsed().as_secs_f64() * 1e3,
+                held.vessels.len(),
+                engine.snapshot_copies()
+            );
+        }
+    }
     let tracks = engines.first().map_or(0, Engine::active_vessels);
     println!(
         "{engines_n} engines, each {} hits of {vessels} vessels, {tracks} tracks",

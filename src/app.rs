@@ -30,13 +30,16 @@ use crate::publish::{self, AppState, EventKind, Snapshots, StreamEvent};
 
 /// Hits the engine takes from its queue at a time.
 const ENGINE_BATCH: usize = 512;
-/// Changed vessels an engine rebuilds for its snapshot between two batches of hits.
+/// Vessels an engine writes into its next snapshot map between two batches of hits.
 const SNAPSHOT_STEP_VESSELS: usize = 32;
 /// How often the gauges spanning every shard are set (each costs a merge of the
 /// shards' snapshots).
 const STATUS_EVERY: Duration = Duration::from_secs(1);
 /// How often silent vessels and emitters are expired.
 const EXPIRE_EVERY: Duration = Duration::from_secs(1);
+/// Vessels an engine removes in one expiry step (about 2 us each with its
+/// tombstone); more due are removed in further steps between batches of hits.
+const EXPIRE_STEP_VESSELS: usize = 256;
 
 /// The daemon's process clock: nanoseconds since it started, on tokio's clock
 /// (so paused-time tests control it).
@@ -253,7 +256,7 @@ impl App {
                 active_reported: 0,
                 evicted_reported: 0,
                 snapshot_due: false,
-                graveyard: Vec::new(),
+                expire_more: false,
                 recorder: recorder.clone(),
                 shard: u16::try_from(shard).unwrap_or(u16::MAX),
                 seq: 0,
@@ -492,8 +495,8 @@ struct EngineDriver {
     evicted_reported: u64,
     /// A snapshot round is under way (the tick came, the round is not done).
     snapshot_due: bool,
-    /// Vessels of replaced snapshots, freed a few at a time.
-    graveyard: Vec<Arc<crate::engine::VesselSnapshot>>,
+    /// An expiry step left vessels due for the next.
+    expire_more: bool,
     /// The recording's queue, when recording.
     recorder: Option<crate::recording::Recorder>,
     /// This engine's index among the shards, and its count of hits and expiries
@@ -532,9 +535,9 @@ impl EngineDriver {
                     self.snapshot_step();
                 }
                 // Between batches, a snapshot under way takes another step, and
-                // a replaced one is freed a little more.
+                // so does an expiry that left vessels due.
                 () = std::future::ready(()), if self.snapshot_due => self.snapshot_step(),
-                () = std::future::ready(()), if !self.graveyard.is_empty() => self.bury(),
+                () = std::future::ready(()), if self.expire_more => self.expire(),
                 _ = expire_tick.tick() => self.expire(),
             }
         }
@@ -664,20 +667,10 @@ impl EngineDriver {
             .add(active - self.active_reported);
         self.active_reported = active;
         let replaced = self.snapshots.send_replace(Arc::new(snapshot));
-        // Freeing the replaced snapshot (every vessel that changed since) at once
-        // would stall the hits behind it: its vessels are freed a few at a time
-        // between batches instead, on this thread, where they were allocated.
-        if let Ok(old) = Arc::try_unwrap(replaced) {
-            if let Ok(map) = Arc::try_unwrap(old.vessels) {
-                self.graveyard.extend(map.into_values());
-            }
-        }
-    }
-
-    /// Frees a few vessels of replaced snapshots.
-    fn bury(&mut self) {
-        let keep = self.graveyard.len().saturating_sub(SNAPSHOT_STEP_VESSELS);
-        self.graveyard.truncate(keep);
+        // Freeing the replaced snapshot's map at once would stall the hits
+        // behind it: the next round writes it instead, freeing its replaced
+        // vessels a few a step.
+        self.engine.recycle(replaced);
     }
 
     /// Hands the recorder a hit the pipeline saw and the line it led to.
@@ -733,7 +726,11 @@ impl EngineDriver {
     fn expire(&mut self) {
         let wall_ns = wall_clock_ns();
         let started = Instant::now();
-        let gone = self.engine.expire(self.clock.now_ns(), wall_ns);
+        let step = self
+            .engine
+            .expire_step(self.clock.now_ns(), wall_ns, EXPIRE_STEP_VESSELS);
+        self.expire_more = step.more;
+        let gone = step.gone;
         self.metrics
             .expire_seconds
             .observe(started.elapsed().as_secs_f64());
@@ -752,7 +749,7 @@ impl EngineDriver {
             .inc_by(evicted.saturating_sub(self.evicted_reported));
         self.evicted_reported = evicted;
         if !gone.is_empty() {
-            // One line a tick, however many expired (a fleet leaving at once
+            // One line a step, however many expired (a fleet leaving at once
             // would otherwise log thousands of lines in a burst).
             tracing::info!(count = gone.len(), first = %gone[0], "tracks expired");
         }

@@ -54,8 +54,17 @@ impl<K: Ord + Clone + Hash + Eq> Deadlines<K> {
         self.heap.is_empty()
     }
 
+    /// Whether an instant before `now_ns` is queued (maybe a stale one).
+    #[must_use]
+    pub fn any_due(&self, now_ns: i64) -> bool {
+        self.heap
+            .peek()
+            .is_some_and(|Reverse((due, _))| *due < now_ns)
+    }
+
     /// Removes from `map` every entry whose expiry instant is before `now_ns`,
-    /// handing each to `removed`.
+    /// handing each to `removed`, but stops after `max_removed`: then
+    /// [`Deadlines::any_due`] says whether more may be due.
     ///
     /// - `queued_ns` is where an entry keeps the instant it is queued at;
     /// - `expires_at_ns` is an entry's true expiry instant (it lives while
@@ -64,15 +73,13 @@ impl<K: Ord + Clone + Hash + Eq> Deadlines<K> {
         &mut self,
         map: &mut HashMap<K, V>,
         now_ns: i64,
+        max_removed: usize,
         queued_ns: impl Fn(&mut V) -> &mut i64,
         mut expires_at_ns: impl FnMut(&K, &V) -> Option<i64>,
         mut removed: impl FnMut(K, V),
     ) {
-        while self
-            .heap
-            .peek()
-            .is_some_and(|Reverse((due, _))| *due < now_ns)
-        {
+        let mut n = 0;
+        while n < max_removed && self.any_due(now_ns) {
             let Some(Reverse((due, key))) = self.heap.pop() else {
                 break;
             };
@@ -90,6 +97,7 @@ impl<K: Ord + Clone + Hash + Eq> Deadlines<K> {
                 _ => {
                     let (key, value) = entry.remove_entry();
                     removed(key, value);
+                    n += 1;
                 }
             }
         }
@@ -141,6 +149,7 @@ mod tests {
                 deadlines.expire(
                     &mut map,
                     now_ns,
+                    usize::MAX,
                     queued,
                     |_, e| Some(e.last_ns + TIMEOUT_NS),
                     |k, _| gone.push(k),
@@ -181,6 +190,7 @@ mod tests {
             deadlines.expire(
                 &mut map,
                 now_ns,
+                usize::MAX,
                 queued,
                 |_, e| {
                     looked += 1;
@@ -193,6 +203,33 @@ mod tests {
         // to leave `i64::MIN` and then once per timeout.
         assert!(looked <= 1000 * (1 + 1000 / 100), "looked {looked} times");
         assert_eq!(deadlines.len(), 1000);
+    }
+
+    #[test]
+    fn a_pass_with_a_budget_stops_there_and_the_next_goes_on() {
+        let mut map: HashMap<u32, Entry> = HashMap::new();
+        let mut deadlines = Deadlines::default();
+        for key in 0..10 {
+            deadlines.schedule(key, 100);
+            map.insert(
+                key,
+                Entry {
+                    last_ns: 0,
+                    queued_ns: 100,
+                },
+            );
+        }
+        let mut gone = Vec::new();
+        let by_last = |_: &u32, e: &Entry| Some(e.last_ns + TIMEOUT_NS);
+        deadlines.expire(&mut map, 500, 4, queued, by_last, |k, _| gone.push(k));
+        assert_eq!(gone.len(), 4);
+        assert!(deadlines.any_due(500));
+        deadlines.expire(&mut map, 500, 4, queued, by_last, |k, _| gone.push(k));
+        deadlines.expire(&mut map, 500, 4, queued, by_last, |k, _| gone.push(k));
+        assert!(!deadlines.any_due(500));
+        gone.sort_unstable();
+        assert_eq!(gone, (0..10).collect::<Vec<u32>>());
+        assert!(map.is_empty());
     }
 
     #[test]
@@ -221,6 +258,7 @@ mod tests {
         deadlines.expire(
             &mut map,
             200,
+            usize::MAX,
             queued,
             |_, e| Some(e.last_ns + TIMEOUT_NS),
             |k, _| gone.push(k),

@@ -44,6 +44,15 @@ pub enum Step {
     },
 }
 
+/// What one [`Engine::expire_step`] removed.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Expired {
+    /// The vessels removed (their tombstones are to be sent).
+    pub gone: Vec<EmitterId>,
+    /// The budget ran out with more maybe due: take another step soon.
+    pub more: bool,
+}
+
 /// What the engine remembers of a vessel besides its track.
 #[derive(Debug, Clone, Default)]
 struct VesselState {
@@ -75,6 +84,66 @@ fn vessel<'a>(
             ..VesselState::default()
         }
     })
+}
+
+/// Every vessel of a snapshot, by emitter id.
+pub type VesselMap = BTreeMap<EmitterId, Arc<VesselSnapshot>>;
+
+/// The snapshot maps of [`Engine::snapshot_step`]: the published one, the spare
+/// it replaced, and the round under way.
+#[derive(Debug, Default)]
+struct SnapshotMaps {
+    published: Arc<VesselMap>,
+    /// The map `published` replaced, to know it when it comes back.
+    predecessor: std::sync::Weak<VesselMap>,
+    /// That map was empty: a new empty map is as good a spare.
+    predecessor_empty: bool,
+    /// The snapshot with the predecessor map, back from the shell.
+    spare: Option<Arc<Snapshot>>,
+    /// Where the spare differs from `published`: the vessels the round that
+    /// made `published` wrote. While a round is under way, those still to copy.
+    lag: Vec<EmitterId>,
+    /// The map the round under way writes.
+    building: Option<VesselMap>,
+    /// Vessels the round under way has still to write (rebuilt if they still
+    /// exist, removed if not).
+    round: Vec<EmitterId>,
+    /// Vessels the round under way has written.
+    written: Vec<EmitterId>,
+    /// Rounds that found no spare and copied a published map with vessels.
+    copies: u64,
+}
+
+impl SnapshotMaps {
+    fn open_round(&mut self) {
+        let spare = self
+            .spare
+            .take()
+            .and_then(|s| Arc::try_unwrap(s).ok())
+            .and_then(|s| Arc::try_unwrap(s.vessels).ok());
+        self.building = Some(spare.unwrap_or_else(|| {
+            if self.predecessor_empty {
+                return VesselMap::new();
+            }
+            self.lag.clear();
+            if !self.published.is_empty() {
+                self.copies += 1;
+            }
+            VesselMap::clone(&self.published)
+        }));
+    }
+
+    /// Publishes the map the round wrote; the vessels it wrote are where the
+    /// map it replaces (the next spare) lags.
+    fn close_round(&mut self) -> Option<Arc<VesselMap>> {
+        let map = Arc::new(self.building.take()?);
+        self.lag = std::mem::take(&mut self.written);
+        let replaced = std::mem::replace(&mut self.published, Arc::clone(&map));
+        self.predecessor = Arc::downgrade(&replaced);
+        self.predecessor_empty = replaced.is_empty();
+        self.spare = None;
+        Some(map)
+    }
 }
 
 /// A vessel as the REST API and new WebSocket clients see it.
@@ -117,7 +186,7 @@ pub struct Snapshot {
     /// Process time the snapshot was taken, ns.
     pub taken_at_ns: i64,
     /// By emitter id (cheap to clone: the ids are shared).
-    pub vessels: Arc<BTreeMap<EmitterId, Arc<VesselSnapshot>>>,
+    pub vessels: Arc<VesselMap>,
     pub sensors: Vec<SensorView>,
 }
 
@@ -171,11 +240,11 @@ pub struct Engine {
     deadlines: Deadlines<EmitterId>,
     /// Vessels changed since the last snapshot (each listed once, by its flag).
     dirty: Vec<EmitterId>,
+    /// Vessels removed since the last snapshot round began.
     removed: Vec<EmitterId>,
-    /// Vessels still to rebuild in the snapshot round under way.
-    round: Vec<EmitterId>,
-    round_open: bool,
-    published: Arc<BTreeMap<EmitterId, Arc<VesselSnapshot>>>,
+    /// Snapshot maps, double-buffered so that no round copies or frees a whole
+    /// map ([`Engine::snapshot_step`]).
+    maps: SnapshotMaps,
     newest_hit_ns: Option<i64>,
     /// Data time of the last expiry that made the pipeline forget emitters, until
     /// taken (the recording keeps it, for replay).
@@ -195,9 +264,7 @@ impl Engine {
             deadlines: Deadlines::default(),
             dirty: Vec::new(),
             removed: Vec::new(),
-            round: Vec::new(),
-            round_open: false,
-            published: Arc::default(),
+            maps: SnapshotMaps::default(),
             newest_hit_ns: None,
             core_expired_at_ns: None,
             config,
@@ -312,6 +379,13 @@ impl Engine {
     /// more than `server.max_clock_ahead` past `wall_ns`, so one sensor with a clock
     /// far in the future cannot make every other emitter look silent.
     pub fn expire(&mut self, now_ns: i64, wall_ns: i64) -> Vec<EmitterId> {
+        self.expire_step(now_ns, wall_ns, usize::MAX).gone
+    }
+
+    /// [`Engine::expire`] removing at most `budget` vessels, so that a fleet
+    /// falling silent at once is removed in steps between hits. The core's part
+    /// is whole in every step (the recording replays it as one pass).
+    pub fn expire_step(&mut self, now_ns: i64, wall_ns: i64, budget: usize) -> Expired {
         if let Some(newest) = self.newest_hit_ns {
             let cap = wall_ns.saturating_add(self.config.server.max_clock_ahead_ns);
             if self.pipeline.expire(newest.min(cap)) > 0 {
@@ -320,7 +394,7 @@ impl Engine {
         }
         // A vessel whose track expired goes with it (its tombstone is sent);
         // one without a track goes when it has been silent as long.
-        let mut gone = self.tracker.expire(now_ns);
+        let mut gone = self.tracker.expire_some(now_ns, budget);
         for emitter in &gone {
             self.vessels.remove(emitter);
         }
@@ -329,6 +403,7 @@ impl Engine {
         self.deadlines.expire(
             &mut self.vessels,
             now_ns,
+            budget.saturating_sub(gone.len()),
             |v| &mut v.queued_ns,
             |emitter, v| {
                 Some(if tracker.get(emitter).is_some() {
@@ -342,7 +417,8 @@ impl Engine {
         );
         // A removed vessel still listed as dirty is skipped by the snapshot.
         self.removed.extend(gone.iter().cloned());
-        gone
+        let more = self.tracker.expiry_due(now_ns) || self.deadlines.any_due(now_ns);
+        Expired { gone, more }
     }
 
     /// The data time at which the last [`Engine::expire`] made the pipeline forget
@@ -361,51 +437,96 @@ impl Engine {
         }
     }
 
-    /// One step of building a snapshot: rebuilds at most `budget` changed vessels
-    /// and returns the snapshot once every vessel that had changed when the round
-    /// began is rebuilt. Taking a snapshot in steps between hits keeps its cost
+    /// One step of building a snapshot: writes at most `budget` vessels and
+    /// returns the snapshot once every vessel that had changed when the round
+    /// began is written. Taking a snapshot in steps between hits keeps its cost
     /// from delaying the hits that arrive meanwhile.
+    ///
+    /// A round writes the spare map (the one the last snapshot replaced, handed
+    /// back by [`Engine::recycle`]): first the vessels the last round changed,
+    /// copied from the published map, which makes the two equal, then the
+    /// vessels changed since. So a round costs what changed, never a copy of
+    /// the whole map, and the replaced vessels are freed a few a step. Without
+    /// a spare (a reader still held it, or the shell keeps none) the round
+    /// copies the published map, in one step ([`Engine::snapshot_copies`]).
     pub fn snapshot_step(&mut self, now_ns: i64, budget: usize) -> Option<Snapshot> {
-        if !self.round_open {
-            self.round_open = true;
-            std::mem::swap(&mut self.round, &mut self.dirty);
-            if !self.removed.is_empty() {
-                let map = Arc::make_mut(&mut self.published);
-                for e in self.removed.drain(..) {
-                    map.remove(&e);
+        let maps = &mut self.maps;
+        if maps.building.is_none() {
+            std::mem::swap(&mut maps.round, &mut self.dirty);
+            maps.round.append(&mut self.removed);
+            if maps.round.is_empty() {
+                return Some(self.snapshot_of(Arc::clone(&self.maps.published), now_ns));
+            }
+            maps.open_round();
+        }
+        let building = maps.building.as_mut()?;
+        let mut left = budget;
+        while left > 0 {
+            let Some(e) = maps.lag.pop() else {
+                break;
+            };
+            left -= 1;
+            match maps.published.get(&e) {
+                Some(v) => building.insert(e, Arc::clone(v)),
+                None => building.remove(&e),
+            };
+        }
+        while left > 0 {
+            let Some(e) = maps.round.pop() else {
+                break;
+            };
+            left -= 1;
+            match self.vessels.get_mut(&e) {
+                Some(v) => {
+                    v.dirty = false;
+                    let snapshot = VesselSnapshot {
+                        emitter: e.clone(),
+                        last_fix: v.last_fix.clone(),
+                        last_nofix: v.last_nofix.clone(),
+                        fixes: v.fixes,
+                        nofixes: v.nofixes,
+                        track: self.tracker.get(&e).map(TrackSnapshot::of),
+                    };
+                    building.insert(e.clone(), Arc::new(snapshot));
+                }
+                // Removed since it changed.
+                None => {
+                    building.remove(&e);
                 }
             }
+            maps.written.push(e);
         }
-        if !self.round.is_empty() {
-            // Copies the map once per round (the last snapshot still shares it);
-            // later steps of the round find it unshared.
-            let map = Arc::make_mut(&mut self.published);
-            for _ in 0..budget {
-                let Some(e) = self.round.pop() else {
-                    break;
-                };
-                let Some(v) = self.vessels.get_mut(&e) else {
-                    continue;
-                };
-                v.dirty = false;
-                let snapshot = VesselSnapshot {
-                    emitter: e.clone(),
-                    last_fix: v.last_fix.clone(),
-                    last_nofix: v.last_nofix.clone(),
-                    fixes: v.fixes,
-                    nofixes: v.nofixes,
-                    track: self.tracker.get(&e).map(TrackSnapshot::of),
-                };
-                map.insert(e, Arc::new(snapshot));
-            }
-        }
-        if !self.round.is_empty() {
+        if !maps.lag.is_empty() || !maps.round.is_empty() {
             return None;
         }
-        self.round_open = false;
-        Some(Snapshot {
+        let map = maps.close_round()?;
+        Some(self.snapshot_of(map, now_ns))
+    }
+
+    /// Snapshot rounds that had no spare map and copied the whole published one
+    /// (it had vessels).
+    #[must_use]
+    pub fn snapshot_copies(&self) -> u64 {
+        self.maps.copies
+    }
+
+    /// Hands back the snapshot a newer one replaced, whose map the next round
+    /// writes (if nothing else holds it by then).
+    pub fn recycle(&mut self, replaced: Arc<Snapshot>) {
+        // Only the map the published one replaced is the spare its lag
+        // describes (a round that changed nothing republishes the same map).
+        if std::ptr::eq(
+            Arc::as_ptr(&replaced.vessels),
+            self.maps.predecessor.as_ptr(),
+        ) {
+            self.maps.spare = Some(replaced);
+        }
+    }
+
+    fn snapshot_of(&self, vessels: Arc<VesselMap>, now_ns: i64) -> Snapshot {
+        Snapshot {
             taken_at_ns: now_ns,
-            vessels: self.published.clone(),
+            vessels,
             sensors: self
                 .sensors
                 .views(now_ns)
@@ -414,7 +535,7 @@ impl Engine {
                     v
                 })
                 .collect(),
-        })
+        }
     }
 
     /// The integrity monitor's view of every sensor, in network order.
@@ -569,6 +690,95 @@ mod tests {
         }
     }
 
+    /// What a snapshot says of each vessel, to compare two.
+    fn summary(s: &Snapshot) -> Vec<(EmitterId, u64, u64, Option<u64>)> {
+        s.vessels
+            .iter()
+            .map(|(e, v)| {
+                (
+                    e.clone(),
+                    v.fixes,
+                    v.nofixes,
+                    v.track.as_ref().map(|t| t.updates),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn rounds_that_write_the_recycled_map_equal_fresh_snapshots_and_copy_nothing() {
+        let (config, hits) = rhine();
+        let expire_after = config.tracking.expire_after_ns;
+        let mut recycling = Engine::new(Arc::clone(&config));
+        let mut fresh = Engine::new(config);
+        // The shell's watch channel: it holds the latest snapshot only.
+        let mut held: Arc<Snapshot> = Arc::default();
+        let mut rounds = 0;
+        for (i, h) in hits.iter().enumerate() {
+            recycling.push(h, 0, i64::MAX);
+            fresh.push(h, 0, i64::MAX);
+            if let Some(s) = recycling.snapshot_step(0, 2) {
+                rounds += 1;
+                let replaced = std::mem::replace(&mut held, Arc::new(s));
+                recycling.recycle(replaced);
+                if i % 7 == 0 {
+                    let _ = fresh.snapshot_step(0, usize::MAX);
+                    while recycling.maps.building.is_some() || !recycling.dirty.is_empty() {
+                        if let Some(s) = recycling.snapshot_step(0, 2) {
+                            let replaced = std::mem::replace(&mut held, Arc::new(s));
+                            recycling.recycle(replaced);
+                        }
+                    }
+                    assert_eq!(summary(&held), summary(&fresh.snapshot(0)), "at hit {i}");
+                }
+            }
+        }
+        // Removals reach both maps of the pair.
+        for engine in [&mut recycling, &mut fresh] {
+            assert_eq!(engine.expire(expire_after + 1, 0).len(), 3);
+        }
+        for _ in 0..3 {
+            let s = recycling.snapshot(expire_after + 1);
+            let replaced = std::mem::replace(&mut held, Arc::new(s));
+            recycling.recycle(replaced);
+        }
+        assert!(held.vessels.is_empty());
+        assert!(fresh.snapshot(expire_after + 1).vessels.is_empty());
+        assert!(rounds > 100, "{rounds} rounds");
+        assert_eq!(recycling.snapshot_copies(), 0);
+    }
+
+    #[test]
+    fn a_snapshot_still_read_elsewhere_is_copied_not_written() {
+        let (config, hits) = rhine();
+        let mut engine = Engine::new(config);
+        let (first, second) = hits.split_at(hits.len() / 2);
+        for h in first {
+            engine.push(h, 0, i64::MAX);
+        }
+        let a = Arc::new(engine.snapshot(0));
+        let before = summary(&a);
+        for h in &second[..second.len() / 2] {
+            engine.push(h, 0, i64::MAX);
+        }
+        let b = Arc::new(engine.snapshot(0));
+        // `a` is handed back while a reader still holds it.
+        let reader = Arc::clone(&a);
+        engine.recycle(a);
+        for h in &second[second.len() / 2..] {
+            engine.push(h, 0, i64::MAX);
+        }
+        let copies = engine.snapshot_copies();
+        let c = engine.snapshot(0);
+        assert_eq!(engine.snapshot_copies(), copies + 1);
+        assert_eq!(
+            summary(&reader),
+            before,
+            "what the reader holds is unchanged"
+        );
+        assert_ne!(summary(&b), summary(&c));
+    }
+
     #[test]
     fn snapshots_share_unchanged_vessels() {
         let (config, hits) = rhine();
@@ -594,5 +804,31 @@ mod tests {
         let gone = engine.expire(expire_after + 1, 0);
         assert_eq!(gone.len(), 3);
         assert!(engine.snapshot(expire_after + 1).vessels.is_empty());
+    }
+
+    #[test]
+    fn a_fleet_falling_silent_at_once_is_removed_in_steps_of_the_budget() {
+        let (config, hits) = rhine();
+        let expire_after = config.tracking.expire_after_ns;
+        let mut engine = Engine::new(config);
+        for h in &hits {
+            engine.push(h, 0, i64::MAX);
+        }
+        let now_ns = expire_after + 1;
+        let mut steps = Vec::new();
+        loop {
+            let step = engine.expire_step(now_ns, 0, 2);
+            assert!(step.gone.len() <= 2);
+            let more = step.more;
+            steps.push(step.gone.len());
+            if !more {
+                break;
+            }
+        }
+        assert_eq!(steps.iter().sum::<usize>(), 3, "{steps:?}");
+        assert!(steps.len() >= 2, "{steps:?}");
+        assert_eq!(engine.active_vessels(), 0);
+        assert!(engine.snapshot(now_ns).vessels.is_empty());
+        assert_eq!(engine.expire_step(now_ns, 0, 2), Expired::default());
     }
 }

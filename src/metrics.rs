@@ -31,7 +31,8 @@ pub struct Metrics {
     pub track_updates: IntCounterVec,
     pub tracks_expired: IntCounter,
     pub solve_seconds: Histogram,
-    /// An engine's once-a-second expiry pass, during which it handles no hit.
+    /// An engine's expiry step (once a second, and again between batches while
+    /// vessels are left due), during which it handles no hit.
     pub expire_seconds: Histogram,
     pub hit_to_publish_seconds: Histogram,
     pub fix_drms_meters: Histogram,
@@ -143,7 +144,7 @@ impl Metrics {
             )?),
             expire_seconds: reg!(histogram(
                 "expire_seconds",
-                "Time an engine's expiry pass took (once a second per engine; no hit is handled meanwhile).",
+                "Time an engine's expiry step took (once a second per engine, and again while a fleet is left due; no hit is handled meanwhile).",
                 exponential_buckets(1e-5, 2.0, 16)?
             )?),
             hit_to_publish_seconds: reg!(histogram(

@@ -238,6 +238,7 @@ impl Pipeline {
             self.memory_deadlines.expire(
                 &mut self.memory,
                 now_ns,
+                usize::MAX,
                 |m| &mut m.queued_ns,
                 |_, m| Some(m.expires_at_ns(stale_ns)),
                 |_, _| {},

@@ -147,6 +147,20 @@ fn sum_of(text: &str, name: &str) -> f64 {
         .sum()
 }
 
+/// What a histogram's cumulative buckets (`le`, count) say of its longest
+/// observation, out of `total`: the bound of the first bucket holding them all.
+fn longest_step(buckets: &[(String, f64)], total: f64) -> String {
+    let bound = buckets
+        .iter()
+        .filter_map(|(le, n)| Some((le.parse::<f64>().ok()?, *n)))
+        .find(|&(_, n)| n >= total)
+        .map(|(le, _)| le);
+    match bound {
+        Some(le) if le.is_finite() => format!("every one within {:.2} ms", le * 1e3),
+        _ => "some beyond the last bucket".to_owned(),
+    }
+}
+
 /// Every series of `name` summed by the value of its label `label`, in the
 /// exposition's order (series without the label are left out).
 fn sum_by_label(text: &str, name: &str, label: &str) -> Vec<(String, f64)> {
@@ -535,8 +549,9 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     let passes = sum_of(&last_text, "beamfix_expire_seconds_count");
     if passes > 0.0 {
         println!(
-            "engine expiry passes: {passes:.0}, mean {:.2} ms (beamfix_expire_seconds; no hit is handled during one)",
-            sum_of(&last_text, "beamfix_expire_seconds_sum") / passes * 1e3
+            "engine expiry steps: {passes:.0}, mean {:.2} ms, {} (beamfix_expire_seconds; no hit is handled during one)",
+            sum_of(&last_text, "beamfix_expire_seconds_sum") / passes * 1e3,
+            longest_step(&sum_by_label(&last_text, "beamfix_expire_seconds_bucket", "le"), passes)
         );
     }
     println!("{}", crate::loadtest::host_line(run_cpu));
@@ -559,6 +574,25 @@ mod tests {
         assert_eq!(
             sum_by_label(text, "beamfix_hits_rejected_total", "reason"),
             vec![("stale".to_owned(), 13.0), ("malformed".to_owned(), 2.0)]
+        );
+    }
+
+    #[test]
+    fn the_longest_step_is_bounded_by_the_first_bucket_holding_every_one() {
+        let buckets = |counts: [f64; 3]| {
+            vec![
+                ("0.00001".to_owned(), counts[0]),
+                ("0.00002".to_owned(), counts[1]),
+                ("+Inf".to_owned(), counts[2]),
+            ]
+        };
+        assert_eq!(
+            longest_step(&buckets([3.0, 4.0, 4.0]), 4.0),
+            "every one within 0.02 ms"
+        );
+        assert_eq!(
+            longest_step(&buckets([3.0, 3.0, 4.0]), 4.0),
+            "some beyond the last bucket"
         );
     }
 

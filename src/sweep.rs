@@ -312,6 +312,7 @@ impl Grouper {
         self.deadlines.expire(
             &mut self.emitters,
             now_ns,
+            usize::MAX,
             |st| &mut st.queued_ns,
             |_, st| st.history.back().map(|h| h.t_ns.saturating_add(timeout)),
             |_, _| forgotten += 1,

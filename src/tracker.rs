@@ -401,16 +401,29 @@ impl Tracker {
     /// Removes tracks without an update for longer than `expire_after`; returns
     /// their emitters (for tombstones).
     pub fn expire(&mut self, now_ns: i64) -> Vec<EmitterId> {
+        self.expire_some(now_ns, usize::MAX)
+    }
+
+    /// [`Tracker::expire`], removing at most `max_removed` tracks; then
+    /// [`Tracker::expiry_due`] says whether more may be due.
+    pub fn expire_some(&mut self, now_ns: i64, max_removed: usize) -> Vec<EmitterId> {
         let limit = self.config.expire_after_ns;
         let mut gone = Vec::new();
         self.deadlines.expire(
             &mut self.tracks,
             now_ns,
+            max_removed,
             |s| &mut s.queued_ns,
             |_, s| Some(s.track.updated_at_ns.saturating_add(limit)),
             |emitter, _| gone.push(emitter),
         );
         gone
+    }
+
+    /// Whether a track may be due to expire at `now_ns`.
+    #[must_use]
+    pub fn expiry_due(&self, now_ns: i64) -> bool {
+        self.deadlines.any_due(now_ns)
     }
 }
 
