@@ -680,8 +680,8 @@ fn ms_to_ns(ms: u64) -> i64 {
 
 /// The engine count `server.engine_shards = 0` (the default) stands for: one per
 /// core. (On the 2-core benchmark machine one engine gives the lower latency at
-/// 20,000 hits/s from 2,000 vessels, but cannot keep up with the soak's 8,334
-/// vessels and recording: docs/performance.md.)
+/// 20,000 hits/s, from 2,000 or 8,334 vessels, but less peak ingest, and with
+/// the recording on it fell behind in the soak: docs/performance.md.)
 #[must_use]
 pub fn auto_engine_shards() -> usize {
     std::thread::available_parallelism()
