@@ -1,10 +1,17 @@
-//! What an engine's expiry pass costs: `cargo run --release --example
-//! expire_cost [vessels] [engines]` (defaults 4000 and 4).
+//! What an engine's periodic work costs, which handles no hit meanwhile:
+//! `cargo run --release --example expire_cost [vessels] [engines]` (defaults
+//! 4000 and 4).
 //!
-//! Each engine is fed 8 s of the synthetic Rhine fleet of `bench latency`, then
-//! takes ten passes a second apart with nothing due (the common case, once a
-//! second in the daemon), then a pass with every emitter due in the grouping
-//! stage and one with every track due (a fleet that fell silent at once). Figures go to docs/performance.md.
+//! Each engine is fed 8 s of the synthetic Rhine fleet of `bench latency`.
+//! First, three snapshot rounds are taken as the daemon takes them (32 vessels
+//! a step, the replaced snapshot handed back), with every vessel changed
+//! between rounds. Then come the expiry passes:
+//! - ten passes a second apart with nothing due (the common case, once a
+//!   second in the daemon);
+//! - a pass with every emitter due in the grouping stage;
+//! - a pass with every track due (a fleet that fell silent at once).
+//!
+//! Figures go to docs/performance.md.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -107,14 +114,14 @@ fn main() -> Result<()> {
     late.emitter = beamfix::model::EmitterId::new("E-LATE");
     late.t_ns = last_ns + 200 * S;
     let started = Instant::now();
-    let mut kept = 0;
+    let mut tracks_gone = 0;
     for engine in &mut engines {
         engine.push(&late, last_ns, late.t_ns);
-        kept += engine.expire(last_ns, late.t_ns).len();
+        tracks_gone += engine.expire(last_ns, late.t_ns).len();
     }
     let grouping = started.elapsed();
     println!(
-        "every emitter due in the grouping stage: {:.2} ms a pass, {:.2} us an emitter ({kept} tracks gone)",
+        "every emitter due in the grouping stage: {:.2} ms a pass, {:.2} us an emitter ({tracks_gone} tracks gone)",
         grouping.as_secs_f64() * 1e3 / engines_n as f64,
         grouping.as_secs_f64() * 1e6 / (vessels * engines_n) as f64
     );

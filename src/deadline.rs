@@ -23,6 +23,9 @@ use std::collections::hash_map::Entry;
 use std::collections::{BinaryHeap, HashMap};
 use std::hash::Hash;
 
+/// Stale instants [`Deadlines::compact`] lets stand beyond twice the map's size.
+const COMPACT_SLACK: usize = 1024;
+
 /// Queued expiry instants of the keys of one map, soonest first.
 #[derive(Debug, Clone)]
 pub struct Deadlines<K> {
@@ -52,6 +55,18 @@ impl<K: Ord + Clone + Hash + Eq> Deadlines<K> {
     #[must_use]
     pub fn is_empty(&self) -> bool {
         self.heap.is_empty()
+    }
+
+    /// Drops the stale instants once they outnumber the live ones, so that
+    /// entries removed from `map` other than by [`Deadlines::expire`] (the
+    /// grouper's eviction) cannot make the queue grow without bound. It costs
+    /// a pass over the queue, once per as many removals as there are entries.
+    pub fn compact<V>(&mut self, map: &HashMap<K, V>, queued_ns: impl Fn(&V) -> i64) {
+        if self.heap.len() <= 2 * map.len() + COMPACT_SLACK {
+            return;
+        }
+        self.heap
+            .retain(|Reverse((due, key))| map.get(key).is_some_and(|v| queued_ns(v) == *due));
     }
 
     /// Whether an instant before `now_ns` is queued (maybe a stale one).
@@ -230,6 +245,37 @@ mod tests {
         gone.sort_unstable();
         assert_eq!(gone, (0..10).collect::<Vec<u32>>());
         assert!(map.is_empty());
+    }
+
+    #[test]
+    fn compaction_keeps_exactly_the_live_instants() {
+        let mut map: HashMap<u32, Entry> = HashMap::new();
+        let mut deadlines = Deadlines::default();
+        for key in 0..5000 {
+            deadlines.schedule(key, 100);
+            map.insert(
+                key,
+                Entry {
+                    last_ns: 0,
+                    queued_ns: 100,
+                },
+            );
+        }
+        // Removed out of band, as the grouper's eviction does.
+        map.retain(|k, _| k % 10 == 0);
+        deadlines.compact(&map, |e| e.queued_ns);
+        assert_eq!(deadlines.len(), 500);
+        let mut gone = Vec::new();
+        deadlines.expire(
+            &mut map,
+            10_000,
+            usize::MAX,
+            queued,
+            |_, e| Some(e.last_ns + TIMEOUT_NS),
+            |k, _| gone.push(k),
+        );
+        assert_eq!(gone.len(), 500);
+        assert!(map.is_empty() && deadlines.is_empty());
     }
 
     #[test]

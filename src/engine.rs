@@ -70,7 +70,7 @@ struct VesselState {
 /// The state of `emitter`, made if it is new and queued to expire `limit_ns`
 /// after `now_ns` (its activity now).
 fn vessel<'a>(
-    vessels: &'a mut HashMap<EmitterId, VesselState>,
+    vessels: &'a mut HashMap<EmitterId, Box<VesselState>>,
     deadlines: &mut Deadlines<EmitterId>,
     emitter: &EmitterId,
     now_ns: i64,
@@ -79,10 +79,10 @@ fn vessel<'a>(
     vessels.entry(emitter.clone()).or_insert_with(|| {
         let queued_ns = now_ns.saturating_add(limit_ns);
         deadlines.schedule(emitter.clone(), queued_ns);
-        VesselState {
+        Box::new(VesselState {
             queued_ns,
             ..VesselState::default()
-        }
+        })
     })
 }
 
@@ -235,7 +235,8 @@ pub struct Engine {
     pipeline: Pipeline,
     tracker: Tracker,
     sensors: SensorStatus,
-    vessels: HashMap<EmitterId, VesselState>,
+    /// Boxed, as the grouper's states are (`sweep::Grouper`).
+    vessels: HashMap<EmitterId, Box<VesselState>>,
     /// When vessels without a track may expire.
     deadlines: Deadlines<EmitterId>,
     /// Vessels changed since the last snapshot (each listed once, by its flag).
@@ -406,22 +407,23 @@ impl Engine {
             budget.saturating_sub(gone.len()),
             |v| &mut v.queued_ns,
             |emitter, v| {
-                Some(if tracker.get(emitter).is_some() {
-                    // Goes with its track; looked at again a timeout from now.
-                    now_ns.saturating_add(limit)
-                } else {
-                    v.last_activity_ns.saturating_add(limit)
+                Some(match tracker.get(emitter) {
+                    // Goes with its track; looked at again when the track may
+                    // expire, so that a fleet that came at once is not popped
+                    // at once for ever after.
+                    Some(track) => track.updated_at_ns.saturating_add(limit).max(now_ns),
+                    None => v.last_activity_ns.saturating_add(limit),
                 })
             },
             |emitter, _| gone.push(emitter),
         );
-        // A removed vessel still listed as dirty is skipped by the snapshot.
+        // The next snapshot round removes them from the map it writes.
         self.removed.extend(gone.iter().cloned());
         let more = self.tracker.expiry_due(now_ns) || self.deadlines.any_due(now_ns);
         Expired { gone, more }
     }
 
-    /// The data time at which the last [`Engine::expire`] made the pipeline forget
+    /// The data time at which the last [`Engine::expire_step`] made the pipeline forget
     /// emitters, once: replaying the same expiry between the same hits gives the
     /// same fixes.
     pub fn take_core_expiry(&mut self) -> Option<i64> {

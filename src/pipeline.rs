@@ -148,12 +148,20 @@ impl EmitterMemory {
     /// Data time after which nothing here is of use: neither the fix nor the
     /// antenna's samples (a never-sampled antenna's `t_ns` is 0) is younger than
     /// twice the emitter timeout. It may move earlier when a late window's fix
-    /// replaces a newer one; the memory then goes a little late, which changes
-    /// no fix, because stale parts are ignored where they are read.
+    /// replaces a newer one; the memory then goes a little late. When a memory
+    /// goes can still change later fixes (a kept one keeps its count of
+    /// windows towards the next antenna sample), so memories go only in the
+    /// passes the recording replays ([`Pipeline::expire`]).
     fn expires_at_ns(&self, stale_ns: i64) -> i64 {
         let fix_ns = self.last_fix.map_or(i64::MIN, |f| f.t_ns);
         fix_ns.max(self.antenna.t_ns).saturating_add(stale_ns)
     }
+}
+
+/// Age (data time) beyond which an emitter's remembered fix and antenna rate
+/// are not used: twice the emitter timeout.
+fn memory_stale_ns(config: &Config) -> i64 {
+    config.grouping.emitter_timeout_ns.saturating_mul(2)
 }
 
 /// Grouping plus solving, per emitter.
@@ -162,7 +170,8 @@ pub struct Pipeline {
     config: Config,
     method: Method,
     grouper: Grouper,
-    memory: HashMap<EmitterId, EmitterMemory>,
+    /// Boxed, as the grouper's states are (`sweep::Grouper`).
+    memory: HashMap<EmitterId, Box<EmitterMemory>>,
     memory_deadlines: Deadlines<EmitterId>,
     utm_zone: Arc<str>,
     obs: Vec<Observation>,
@@ -234,7 +243,7 @@ impl Pipeline {
     pub fn expire(&mut self, now_ns: i64) -> usize {
         let n = self.grouper.expire(now_ns);
         if n > 0 {
-            let stale_ns = 2 * self.config.grouping.emitter_timeout_ns;
+            let stale_ns = memory_stale_ns(&self.config);
             self.memory_deadlines.expire(
                 &mut self.memory,
                 now_ns,
@@ -282,16 +291,16 @@ impl Pipeline {
         }));
         // What is older than twice the emitter timeout is not used, whether or
         // not an expiry pass has removed it yet.
-        let stale_ns = 2 * self.config.grouping.emitter_timeout_ns;
+        let stale_ns = memory_stale_ns(&self.config);
         let memory = match self.memory.entry(view.emitter.clone()) {
             Entry::Occupied(e) => e.into_mut(),
             Entry::Vacant(e) => {
                 let queued_ns = t_ref_ns.saturating_add(stale_ns);
                 self.memory_deadlines.schedule(e.key().clone(), queued_ns);
-                e.insert(EmitterMemory {
+                e.insert(Box::new(EmitterMemory {
                     queued_ns,
                     ..EmitterMemory::default()
-                })
+                }))
             }
         };
         if memory.antenna.information > 0.0

@@ -199,7 +199,9 @@ impl PeriodEstimator {
 #[derive(Debug, Clone, Default)]
 struct EmitterState {
     /// Time-sorted. Its newest hit only ever moves later, so the emitter's
-    /// expiry instant does too (what [`Deadlines`] needs).
+    /// expiry instant does too (what [`Deadlines`] needs). The exception: an
+    /// emitter whose first hit was rejected has none, and is queued at the
+    /// expiry that hit would have given; it goes then, whatever came since.
     history: VecDeque<StoredHit>,
     /// The instant this emitter is queued at in `Grouper::deadlines`.
     queued_ns: i64,
@@ -237,7 +239,9 @@ impl EmitterLimits {
 pub struct Grouper {
     grouping: GroupingConfig,
     radar: RadarConfig,
-    emitters: HashMap<EmitterId, EmitterState>,
+    /// Boxed, so that a bucket is small: the map churns as emitters come and
+    /// go, and its rehashes and one-time doubling move buckets, not states.
+    emitters: HashMap<EmitterId, Box<EmitterState>>,
     deadlines: Deadlines<EmitterId>,
     /// Output buffer reused across windows.
     window: Vec<StoredHit>,
@@ -287,6 +291,7 @@ impl Grouper {
         self.emitters
             .retain(|_, st| st.history.back().map_or(i64::MIN, |h| h.t_ns) > cut);
         self.evicted += (before - self.emitters.len()) as u64;
+        self.deadlines.compact(&self.emitters, |st| st.queued_ns);
     }
 
     /// Number of emitters with state.
@@ -337,10 +342,10 @@ impl Grouper {
                 // rather than at the next pass, the same in a replay.
                 let queued_ns = hit.t_ns.saturating_add(self.grouping.emitter_timeout_ns);
                 self.deadlines.schedule(e.key().clone(), queued_ns);
-                e.insert(EmitterState {
+                e.insert(Box::new(EmitterState {
                     queued_ns,
                     ..EmitterState::default()
-                })
+                }))
             }
         };
         let newest = st.history.back().map(|h| h.t_ns);
@@ -620,6 +625,26 @@ mod tests {
             assert_eq!(g.emitters(), newest.len(), "at {second} s");
         }
         assert_eq!(g.emitters(), 0);
+    }
+
+    #[test]
+    fn a_flood_of_new_emitters_beyond_the_cap_leaves_the_expiry_queue_bounded() {
+        let mut g = grouper(2).with_limits(EmitterLimits {
+            max_emitters: 100,
+            max_hits_per_s: 10.0,
+            burst_hits: 10.0,
+        });
+        for i in 0..50_000_i64 {
+            let mut h = hit(0, i * 1_000);
+            h.emitter = EmitterId::new(&format!("F{i}"));
+            let _ = g.push(&h);
+        }
+        assert!(g.emitters() <= 100);
+        assert!(
+            g.deadlines.len() <= 2 * 100 + 1024 + 1,
+            "{}",
+            g.deadlines.len()
+        );
     }
 
     #[test]

@@ -294,9 +294,11 @@ struct Slot {
 #[derive(Debug)]
 pub struct Tracker {
     config: TrackingConfig,
-    tracks: HashMap<EmitterId, Slot>,
-    /// Expiry instants: `updated_at_ns` only moves later (process time), as
-    /// [`Deadlines`] needs.
+    /// Boxed, as the grouper's states are (`sweep::Grouper`).
+    tracks: HashMap<EmitterId, Box<Slot>>,
+    /// Expiry instants. `updated_at_ns` (process time) moves later but for the
+    /// receive instants of hits from two ingest tasks out of order: such a
+    /// track goes at most that much late.
     deadlines: Deadlines<EmitterId>,
 }
 
@@ -343,12 +345,12 @@ impl Tracker {
     /// Feeds one fix of `emitter`, received at process time `now_ns`.
     pub fn update(&mut self, emitter: &EmitterId, m: &Measurement, now_ns: i64) -> UpdateKind {
         let config = &self.config;
-        let Some(Slot { track, .. }) = self.tracks.get_mut(emitter) else {
+        let Some(Slot { track, .. }) = self.tracks.get_mut(emitter).map(|s| &mut **s) else {
             let track = start(config, m, now_ns);
             let queued_ns = now_ns.saturating_add(config.expire_after_ns);
             self.deadlines.schedule(emitter.clone(), queued_ns);
             self.tracks
-                .insert(emitter.clone(), Slot { track, queued_ns });
+                .insert(emitter.clone(), Box::new(Slot { track, queued_ns }));
             return UpdateKind::Started;
         };
         let dt_s = (m.t_ns - track.estimate.t_ns) as f64 / NS_PER_S;
