@@ -137,6 +137,26 @@ mod tests {
         &mut e.queued_ns
     }
 
+    /// A map of `keys`, each last active at 0 and queued at `queued_ns`.
+    fn queued_map(
+        keys: std::ops::Range<u32>,
+        queued_ns: i64,
+    ) -> (HashMap<u32, Entry>, Deadlines<u32>) {
+        let mut map = HashMap::new();
+        let mut deadlines = Deadlines::default();
+        for key in keys {
+            deadlines.schedule(key, queued_ns);
+            map.insert(
+                key,
+                Entry {
+                    last_ns: 0,
+                    queued_ns,
+                },
+            );
+        }
+        (map, deadlines)
+    }
+
     #[test]
     fn a_pass_removes_exactly_what_a_scan_of_the_map_would() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
@@ -185,18 +205,7 @@ mod tests {
 
     #[test]
     fn a_live_entry_is_looked_at_about_once_per_timeout_not_once_per_pass() {
-        let mut map: HashMap<u32, Entry> = HashMap::new();
-        let mut deadlines = Deadlines::default();
-        for key in 0..1000 {
-            deadlines.schedule(key, i64::MIN);
-            map.insert(
-                key,
-                Entry {
-                    last_ns: 0,
-                    queued_ns: i64::MIN,
-                },
-            );
-        }
+        let (mut map, mut deadlines) = queued_map(0..1000, i64::MIN);
         let mut looked = 0_u32;
         for now_ns in 0..1000 {
             for e in map.values_mut() {
@@ -222,18 +231,7 @@ mod tests {
 
     #[test]
     fn a_pass_with_a_budget_stops_there_and_the_next_goes_on() {
-        let mut map: HashMap<u32, Entry> = HashMap::new();
-        let mut deadlines = Deadlines::default();
-        for key in 0..10 {
-            deadlines.schedule(key, 100);
-            map.insert(
-                key,
-                Entry {
-                    last_ns: 0,
-                    queued_ns: 100,
-                },
-            );
-        }
+        let (mut map, mut deadlines) = queued_map(0..10, 100);
         let mut gone = Vec::new();
         let by_last = |_: &u32, e: &Entry| Some(e.last_ns + TIMEOUT_NS);
         deadlines.expire(&mut map, 500, 4, queued, by_last, |k, _| gone.push(k));
@@ -249,18 +247,7 @@ mod tests {
 
     #[test]
     fn compaction_keeps_exactly_the_live_instants() {
-        let mut map: HashMap<u32, Entry> = HashMap::new();
-        let mut deadlines = Deadlines::default();
-        for key in 0..5000 {
-            deadlines.schedule(key, 100);
-            map.insert(
-                key,
-                Entry {
-                    last_ns: 0,
-                    queued_ns: 100,
-                },
-            );
-        }
+        let (mut map, mut deadlines) = queued_map(0..5000, 100);
         // Removed out of band, as the grouper's eviction does.
         map.retain(|k, _| k % 10 == 0);
         deadlines.compact(&map, |e| e.queued_ns);

@@ -558,6 +558,16 @@ mod tests {
         (Arc::new(scenario.config), out.hits)
     }
 
+    /// An engine fed the whole Rhine scenario (process time 0).
+    fn fed_rhine() -> (Arc<Config>, Engine) {
+        let (config, hits) = rhine();
+        let mut engine = Engine::new(Arc::clone(&config));
+        for h in &hits {
+            engine.push(h, 0, i64::MAX);
+        }
+        (config, engine)
+    }
+
     #[test]
     fn simulated_traffic_gives_tracks_for_every_vessel() {
         let (config, hits) = rhine();
@@ -783,11 +793,7 @@ mod tests {
 
     #[test]
     fn snapshots_share_unchanged_vessels() {
-        let (config, hits) = rhine();
-        let mut engine = Engine::new(config);
-        for h in &hits {
-            engine.push(h, 0, i64::MAX);
-        }
+        let (_, mut engine) = fed_rhine();
         let a = engine.snapshot(0);
         let b = engine.snapshot(1);
         assert!(Arc::ptr_eq(&a.vessels, &b.vessels));
@@ -795,12 +801,8 @@ mod tests {
 
     #[test]
     fn silent_vessels_expire_and_leave_the_snapshot() {
-        let (config, hits) = rhine();
+        let (config, mut engine) = fed_rhine();
         let expire_after = config.tracking.expire_after_ns;
-        let mut engine = Engine::new(config);
-        for h in &hits {
-            engine.push(h, 0, i64::MAX);
-        }
         engine.snapshot(0);
         assert!(engine.expire(expire_after, 0).is_empty());
         let gone = engine.expire(expire_after + 1, 0);
@@ -810,12 +812,8 @@ mod tests {
 
     #[test]
     fn a_fleet_falling_silent_at_once_is_removed_in_steps_of_the_budget() {
-        let (config, hits) = rhine();
+        let (config, mut engine) = fed_rhine();
         let expire_after = config.tracking.expire_after_ns;
-        let mut engine = Engine::new(config);
-        for h in &hits {
-            engine.push(h, 0, i64::MAX);
-        }
         let now_ns = expire_after + 1;
         let mut steps = Vec::new();
         loop {
