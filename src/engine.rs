@@ -67,25 +67,6 @@ struct VesselState {
     queued_ns: i64,
 }
 
-/// The state of `emitter`, made if it is new and queued to expire `limit_ns`
-/// after `now_ns` (its activity now).
-fn vessel<'a>(
-    vessels: &'a mut HashMap<EmitterId, Box<VesselState>>,
-    deadlines: &mut Deadlines<EmitterId>,
-    emitter: &EmitterId,
-    now_ns: i64,
-    limit_ns: i64,
-) -> &'a mut VesselState {
-    vessels.entry(emitter.clone()).or_insert_with(|| {
-        let queued_ns = now_ns.saturating_add(limit_ns);
-        deadlines.schedule(emitter.clone(), queued_ns);
-        Box::new(VesselState {
-            queued_ns,
-            ..VesselState::default()
-        })
-    })
-}
-
 /// Every vessel of a snapshot, by emitter id.
 pub type VesselMap = BTreeMap<EmitterId, Arc<VesselSnapshot>>;
 
@@ -296,41 +277,39 @@ impl Engine {
                 let track = self
                     .tracker
                     .update(&emitter, &Measurement::from_fix(&fix), now_ns);
-                let v = vessel(
-                    &mut self.vessels,
-                    &mut self.deadlines,
-                    &emitter,
-                    now_ns,
-                    self.config.tracking.expire_after_ns,
-                );
+                let v = self.touch(&emitter, now_ns);
                 v.fixes += 1;
-                v.last_activity_ns = now_ns;
                 v.last_fix = Some(Arc::new(fix));
-                if !v.dirty {
-                    v.dirty = true;
-                    self.dirty.push(emitter.clone());
-                }
                 Step::Fix { emitter, track }
             }
             Ok(Output::NoFix(nofix)) => {
                 let emitter = nofix.emitter.clone();
-                let v = vessel(
-                    &mut self.vessels,
-                    &mut self.deadlines,
-                    &emitter,
-                    now_ns,
-                    self.config.tracking.expire_after_ns,
-                );
+                let v = self.touch(&emitter, now_ns);
                 v.nofixes += 1;
-                v.last_activity_ns = now_ns;
                 v.last_nofix = Some(Arc::new(nofix));
-                if !v.dirty {
-                    v.dirty = true;
-                    self.dirty.push(emitter.clone());
-                }
                 Step::NoFix { emitter }
             }
         }
+    }
+
+    /// The state of `emitter`, made (and queued to expire) if it is new, marked
+    /// active at `now_ns` and changed for the next snapshot.
+    fn touch(&mut self, emitter: &EmitterId, now_ns: i64) -> &mut VesselState {
+        let limit_ns = self.config.tracking.expire_after_ns;
+        let v = self.vessels.entry(emitter.clone()).or_insert_with(|| {
+            let queued_ns = now_ns.saturating_add(limit_ns);
+            self.deadlines.schedule(emitter.clone(), queued_ns);
+            Box::new(VesselState {
+                queued_ns,
+                ..VesselState::default()
+            })
+        });
+        v.last_activity_ns = now_ns;
+        if !v.dirty {
+            v.dirty = true;
+            self.dirty.push(emitter.clone());
+        }
+        v
     }
 
     /// The newest fix of a vessel.
