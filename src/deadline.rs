@@ -5,7 +5,7 @@
 //! The rule for the map that owns a [`Deadlines`]:
 //!
 //! - each entry is queued when it is made, and remembers the instant it is
-//!   queued at (`queued_ns`);
+//!   queued at (`queued_ns`): [`Deadlines::entry`] does both;
 //! - an entry's expiry instant never moves earlier than the instant it is queued
 //!   at, so updates need not touch the queue.
 //!
@@ -44,6 +44,25 @@ impl<K: Ord + Clone + Hash + Eq> Deadlines<K> {
     /// Queues `key` to be looked at once `now_ns` passes `due_ns`.
     pub fn schedule(&mut self, key: K, due_ns: i64) {
         self.heap.push(Reverse((due_ns, key)));
+    }
+
+    /// The value of `key` in `map`. A new one is made by `make` from the
+    /// instant it is queued at, `due_ns`, and queued there: the one place an
+    /// entry and its queued instant are made together.
+    pub fn entry<'m, V>(
+        &mut self,
+        map: &'m mut HashMap<K, V>,
+        key: &K,
+        due_ns: i64,
+        make: impl FnOnce(i64) -> V,
+    ) -> &'m mut V {
+        match map.entry(key.clone()) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => {
+                self.heap.push(Reverse((due_ns, key.clone())));
+                e.insert(make(due_ns))
+            }
+        }
     }
 
     /// Queued instants, stale ones included.
@@ -243,6 +262,29 @@ mod tests {
         gone.sort_unstable();
         assert_eq!(gone, (0..10).collect::<Vec<u32>>());
         assert!(map.is_empty());
+    }
+
+    #[test]
+    fn an_entry_is_queued_once_when_made_and_not_when_found() {
+        let mut map: HashMap<u32, Entry> = HashMap::new();
+        let mut deadlines = Deadlines::default();
+        let make = |queued_ns| Entry {
+            last_ns: 0,
+            queued_ns,
+        };
+        assert_eq!(deadlines.entry(&mut map, &7, 50, make).queued_ns, 50);
+        assert_eq!(deadlines.entry(&mut map, &7, 90, make).queued_ns, 50);
+        assert_eq!(deadlines.len(), 1);
+        let mut gone = Vec::new();
+        deadlines.expire(
+            &mut map,
+            60,
+            usize::MAX,
+            queued,
+            |_, _| None,
+            |k, _| gone.push(k),
+        );
+        assert_eq!(gone, vec![7]);
     }
 
     #[test]

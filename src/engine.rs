@@ -295,15 +295,15 @@ impl Engine {
     /// The state of `emitter`, made (and queued to expire) if it is new, marked
     /// active at `now_ns` and changed for the next snapshot.
     fn touch(&mut self, emitter: &EmitterId, now_ns: i64) -> &mut VesselState {
-        let limit_ns = self.config.tracking.expire_after_ns;
-        let v = self.vessels.entry(emitter.clone()).or_insert_with(|| {
-            let queued_ns = now_ns.saturating_add(limit_ns);
-            self.deadlines.schedule(emitter.clone(), queued_ns);
-            Box::new(VesselState {
-                queued_ns,
-                ..VesselState::default()
-            })
-        });
+        let due_ns = now_ns.saturating_add(self.config.tracking.expire_after_ns);
+        let v = self
+            .deadlines
+            .entry(&mut self.vessels, emitter, due_ns, |queued_ns| {
+                Box::new(VesselState {
+                    queued_ns,
+                    ..VesselState::default()
+                })
+            });
         v.last_activity_ns = now_ns;
         if !v.dirty {
             v.dirty = true;

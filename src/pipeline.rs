@@ -2,7 +2,6 @@
 //! no-fixes out. `beamfix locate` drives it from a file, the daemon from sockets;
 //! both call exactly this code.
 
-use std::collections::hash_map::Entry;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -292,17 +291,17 @@ impl Pipeline {
         // What is older than twice the emitter timeout is not used, whether or
         // not an expiry pass has removed it yet.
         let stale_ns = memory_stale_ns(&self.config);
-        let memory = match self.memory.entry(view.emitter.clone()) {
-            Entry::Occupied(e) => e.into_mut(),
-            Entry::Vacant(e) => {
-                let queued_ns = t_ref_ns.saturating_add(stale_ns);
-                self.memory_deadlines.schedule(e.key().clone(), queued_ns);
-                e.insert(Box::new(EmitterMemory {
+        let memory = self.memory_deadlines.entry(
+            &mut self.memory,
+            &view.emitter,
+            t_ref_ns.saturating_add(stale_ns),
+            |queued_ns| {
+                Box::new(EmitterMemory {
                     queued_ns,
                     ..EmitterMemory::default()
-                }))
-            }
-        };
+                })
+            },
+        );
         if memory.antenna.information > 0.0
             && t_ref_ns.saturating_sub(memory.antenna.t_ns) > stale_ns
         {

@@ -7,7 +7,6 @@
 //! rotation. A hit that arrives late (within the reorder window) is stored for
 //! later windows but completes none, so no window is solved twice.
 
-use std::collections::hash_map::Entry;
 use std::collections::{HashMap, VecDeque};
 
 use crate::admission::TokenBucket;
@@ -334,20 +333,18 @@ impl Grouper {
                 self.evict_stalest();
             }
         }
-        let st = match self.emitters.entry(hit.emitter.clone()) {
-            Entry::Occupied(e) => e.into_mut(),
-            Entry::Vacant(e) => {
-                // Queued at the expiry this hit gives it. Should the hit be
-                // rejected, the emitter has no hit and goes when that comes
-                // rather than at the next pass, the same in a replay.
-                let queued_ns = hit.t_ns.saturating_add(self.grouping.emitter_timeout_ns);
-                self.deadlines.schedule(e.key().clone(), queued_ns);
-                e.insert(Box::new(EmitterState {
+        // A new emitter is queued at the expiry this hit gives it. Should the
+        // hit be rejected, the emitter has no hit and goes when that comes
+        // rather than at the next pass, the same in a replay.
+        let due_ns = hit.t_ns.saturating_add(self.grouping.emitter_timeout_ns);
+        let st = self
+            .deadlines
+            .entry(&mut self.emitters, &hit.emitter, due_ns, |queued_ns| {
+                Box::new(EmitterState {
                     queued_ns,
                     ..EmitterState::default()
-                }))
-            }
-        };
+                })
+            });
         let newest = st.history.back().map(|h| h.t_ns);
         if let Some(newest) = newest {
             let late = newest - hit.t_ns;

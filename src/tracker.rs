@@ -345,14 +345,21 @@ impl Tracker {
     /// Feeds one fix of `emitter`, received at process time `now_ns`.
     pub fn update(&mut self, emitter: &EmitterId, m: &Measurement, now_ns: i64) -> UpdateKind {
         let config = &self.config;
-        let Some(Slot { track, .. }) = self.tracks.get_mut(emitter).map(|s| &mut **s) else {
-            let track = start(config, m, now_ns);
-            let queued_ns = now_ns.saturating_add(config.expire_after_ns);
-            self.deadlines.schedule(emitter.clone(), queued_ns);
-            self.tracks
-                .insert(emitter.clone(), Box::new(Slot { track, queued_ns }));
+        let mut started = false;
+        let due_ns = now_ns.saturating_add(config.expire_after_ns);
+        let slot = self
+            .deadlines
+            .entry(&mut self.tracks, emitter, due_ns, |queued_ns| {
+                started = true;
+                Box::new(Slot {
+                    track: start(config, m, now_ns),
+                    queued_ns,
+                })
+            });
+        if started {
             return UpdateKind::Started;
-        };
+        }
+        let track = &mut slot.track;
         let dt_s = (m.t_ns - track.estimate.t_ns) as f64 / NS_PER_S;
         if dt_s < 0.0 {
             return UpdateKind::OutOfOrder;
