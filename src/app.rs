@@ -37,8 +37,9 @@ const SNAPSHOT_STEP_VESSELS: usize = 32;
 const STATUS_EVERY: Duration = Duration::from_secs(1);
 /// How often silent vessels and emitters are expired.
 const EXPIRE_EVERY: Duration = Duration::from_secs(1);
-/// Vessels an engine removes in one expiry step (about 2 us each with its
-/// tombstone); more due are removed in further steps between batches of hits.
+/// Vessels an engine removes in one expiry step (1.4-2.4 us each in
+/// `examples/expire_cost.rs`, before its tombstone is sent); more due are
+/// removed in further steps between batches of hits.
 const EXPIRE_STEP_VESSELS: usize = 256;
 
 /// The daemon's process clock: nanoseconds since it started, on tokio's clock
