@@ -65,6 +65,7 @@ struct LastFix {
     position_m: Vector2<f64>,
     velocity_mps: Vector2<f64>,
     turn_rate_rad_s: f64,
+    period_s: f64,
 }
 
 /// Memory of an antenna's rotation rate relative to the hull: a fading-memory,
@@ -314,6 +315,7 @@ impl Pipeline {
                 position_m: f.position_m + f.velocity_mps * dt_s,
                 velocity_mps: f.velocity_mps,
                 turn_rate_rad_s: f.turn_rate_rad_s,
+                period_s: Some(f.period_s),
             })
         });
         let antenna = &mut memory.antenna;
@@ -408,6 +410,7 @@ impl Pipeline {
                     position_m: solution.position_m,
                     velocity_mps: solution.velocity.map_or(Vector2::zeros(), |(v, _)| v),
                     turn_rate_rad_s: solution.turn_rate_rad_s.unwrap_or(0.0),
+                    period_s: solution.period_s,
                 });
                 let sensors = sensors_of(&|i| solution.uses(i));
                 let mut excluded: Vec<StoredHit> =

@@ -107,7 +107,12 @@ pub enum Grouped<'a> {
 /// between them.
 #[derive(Debug, Clone)]
 pub struct PeriodEstimator {
+    /// The recent samples in arrival order, a ring of which `next` is the oldest
+    /// once full.
     samples: [f64; PERIOD_SAMPLES],
+    /// The same samples in ascending order (`f64::total_cmp`), kept as each one
+    /// comes and goes, so that the median is a read rather than a sort per hit.
+    sorted: [f64; PERIOD_SAMPLES],
     len: usize,
     next: usize,
     estimate_s: Option<f64>,
@@ -118,6 +123,7 @@ impl Default for PeriodEstimator {
     fn default() -> Self {
         Self {
             samples: [0.0; PERIOD_SAMPLES],
+            sorted: [0.0; PERIOD_SAMPLES],
             len: 0,
             next: 0,
             estimate_s: None,
@@ -133,16 +139,26 @@ impl PeriodEstimator {
     }
 
     fn push(&mut self, sample: f64) {
+        if self.len == PERIOD_SAMPLES {
+            // The ring is full: its oldest sample, about to be overwritten,
+            // leaves the sorted copy (the same bits are there).
+            let oldest = self.samples[self.next];
+            let sorted = &mut self.sorted[..self.len];
+            let at = sorted.partition_point(|s| s.total_cmp(&oldest).is_lt());
+            sorted.copy_within(at + 1.., at);
+            self.len -= 1;
+        }
+        let sorted = &mut self.sorted[..=self.len];
+        let at = sorted[..self.len].partition_point(|s| s.total_cmp(&sample).is_le());
+        sorted.copy_within(at..self.len, at + 1);
+        sorted[at] = sample;
+        self.len += 1;
         self.samples[self.next] = sample;
         self.next = (self.next + 1) % PERIOD_SAMPLES;
-        self.len = (self.len + 1).min(PERIOD_SAMPLES);
     }
 
     fn median(&self) -> f64 {
-        let mut s = self.samples;
-        let s = &mut s[..self.len];
-        s.sort_unstable_by(f64::total_cmp);
-        s[self.len / 2]
+        self.sorted[self.len / 2]
     }
 
     /// Feeds the interval between two successive hits of one sensor.
@@ -189,6 +205,8 @@ impl PeriodEstimator {
             }
         }
         self.samples = kept;
+        self.sorted = kept;
+        self.sorted[..n].sort_unstable_by(f64::total_cmp);
         self.len = n;
         self.next = n % PERIOD_SAMPLES;
         self.median()
@@ -585,6 +603,41 @@ mod tests {
         est.observe(2.401, 1.0, 4.0);
         let p = est.estimate_s().expect("two agreeing intervals");
         assert!((p - 2.4005).abs() < 1e-3, "{p}");
+    }
+
+    #[test]
+    fn the_period_is_the_median_of_the_last_samples_as_they_come_and_go() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut est = PeriodEstimator::default();
+        let mut kept: Vec<f64> = Vec::new();
+        for i in 0..500 {
+            // Whole multiples of the period (missed hits), repeated values and
+            // now and then a sample that disagrees.
+            let base = if i % 37 == 0 { 2.9 } else { 2.0 };
+            let sample = base + f64::from(rng.random_range(0_u8..8)) * 1e-4;
+            let rotations = f64::from(rng.random_range(1_u8..=3));
+            let before = est.estimate_s();
+            est.observe(sample * rotations, 1.0, 4.0);
+            let Some(p) = before else {
+                kept = est.samples[..est.len].to_vec();
+                continue;
+            };
+            let k = (sample * rotations / p).round();
+            if (sample * rotations / k - p).abs() <= PERIOD_TOLERANCE * p {
+                kept.push(sample * rotations / k);
+                if kept.len() > PERIOD_SAMPLES {
+                    kept.remove(0);
+                }
+            }
+            let mut sorted = kept.clone();
+            sorted.sort_unstable_by(f64::total_cmp);
+            assert_eq!(
+                est.estimate_s(),
+                Some(sorted[sorted.len() / 2]),
+                "sample {i}"
+            );
+        }
     }
 
     #[test]

@@ -42,6 +42,10 @@ pub struct Hint {
     pub velocity_mps: Vector2<f64>,
     /// Rate of turn, rad/s clockwise (zero when the last fit modelled none).
     pub turn_rate_rad_s: f64,
+    /// The beam period the last fit found (s). The window's own estimate, from
+    /// the intervals between a sensor's hits, is off by milliseconds for a
+    /// moving vessel, whose bearing from the sensor changes in between.
+    pub period_s: Option<f64>,
 }
 
 /// What the solver is given for one window.
@@ -219,6 +223,7 @@ pub fn solve(
                     position_m: mirror(h.position_m),
                     velocity_mps: mirror(h.velocity_mps),
                     turn_rate_rad_s: -h.turn_rate_rad_s,
+                    period_s: h.period_s,
                 }),
                 ..*window
             };
@@ -239,15 +244,23 @@ fn mirror_cov(c: &Matrix2<f64>) -> Matrix2<f64> {
     Matrix2::new(c[(0, 0)], -c[(0, 1)], -c[(1, 0)], c[(1, 1)])
 }
 
-/// Number of distinct sensors among the observations (they are few, so a linear
-/// scan beats hashing).
+/// Number of distinct sensors among the observations (they are few, so a bit
+/// set beats hashing).
 #[must_use]
 pub fn distinct_sensors(obs: &[Observation]) -> usize {
+    // A network's first 128 sensors as bits; the pairwise test beyond them.
+    let mut seen = 0_u128;
     let mut n = 0;
     for (i, o) in obs.iter().enumerate() {
-        if !obs[..i].iter().any(|p| p.sensor == o.sensor) {
-            n += 1;
-        }
+        let fresh = match 1_u128.checked_shl(u32::from(o.sensor.0)) {
+            Some(bit) => {
+                let fresh = seen & bit == 0;
+                seen |= bit;
+                fresh
+            }
+            None => !obs[..i].iter().any(|p| p.sensor == o.sensor),
+        };
+        n += usize::from(fresh);
     }
     n
 }
@@ -323,4 +336,33 @@ pub(crate) fn check_limits(drms_m: f64, hdop: f64, cfg: &SolverConfig) -> Result
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs_of(sensors: &[u16]) -> Vec<Observation> {
+        sensors
+            .iter()
+            .map(|&s| Observation {
+                sensor: SensorIndex(s),
+                pos_m: Vector2::zeros(),
+                t_s: 0.0,
+                sigma_s: 1e-4,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sensors_are_counted_once_however_often_and_whatever_their_index() {
+        assert_eq!(distinct_sensors(&obs_of(&[])), 0);
+        assert_eq!(distinct_sensors(&obs_of(&[3, 1, 3, 2, 1])), 3);
+        assert_eq!(distinct_sensors(&obs_of(&[127, 0, 127])), 2);
+        // Past the bit set's 128 sensors.
+        assert_eq!(
+            distinct_sensors(&obs_of(&[128, 500, 128, 127, 500, 65535])),
+            4
+        );
+    }
 }

@@ -243,18 +243,30 @@ impl Accumulator {
         }
     }
 
-    /// Adds one hit's residual `r`, gradient `g` and weight `w`. Plain arrays
-    /// with constant bounds: the compiler unrolls this and drops the bounds
-    /// checks; inactive parameters get a zero gradient.
+    /// Adds one hit's residual `r`, gradient `g` and weight `w`; inactive
+    /// parameters get a zero gradient. Without a rate of turn (the last
+    /// parameter) its row and column stay zero and are not summed.
     #[inline]
-    #[allow(clippy::needless_range_loop)] // the index form is the one that unrolls
     fn add(&mut self, r: f64, g: &[f64; NP], w: f64) {
+        if self.active[IR] {
+            self.add_first::<NP>(r, g, w);
+        } else {
+            const { assert!(IR == NP - 1) };
+            self.add_first::<{ NP - 1 }>(r, g, w);
+        }
+    }
+
+    /// [`Accumulator::add`] over the first `N` parameters. Plain arrays with
+    /// constant bounds: the compiler unrolls this and drops the bounds checks.
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // the index form is the one that unrolls
+    fn add_first<const N: usize>(&mut self, r: f64, g: &[f64; NP], w: f64) {
         let g: [f64; NP] = std::array::from_fn(|a| g[a] * self.mask[a]);
         self.cost += w * r * r;
-        for a in 0..NP {
+        for a in 0..N {
             let wa = w * g[a];
             self.rhs[a] += wa * r;
-            for b in a..NP {
+            for b in a..N {
                 self.upper[a][b] += wa * g[b];
             }
         }
@@ -521,7 +533,7 @@ fn fit(
     // Inactive parameters come out with zero variance.
     let mut cov = final_factor
         .or_else(|| Cholesky::new(normal))
-        .map(|c| c.inverse())
+        .map(|c| spd_inverse(&c))
         .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
     for (i, on) in active.iter().enumerate() {
         if !on {
@@ -547,6 +559,40 @@ fn fit(
         iterations,
         score,
     })
+}
+
+/// The inverse of the matrix that `chol` factors as `L L^T`, formed as
+/// `L^-T L^-1` from the triangle (LAPACK's `potri`): a third of the
+/// arithmetic of solving against the identity's columns, which nalgebra's
+/// `Cholesky::inverse` does.
+#[allow(clippy::needless_range_loop)] // index loops over the triangle
+fn spd_inverse(chol: &Cholesky<f64, nalgebra::Const<NP>>) -> Mat6 {
+    let l = chol.l_dirty();
+    // `m = L^-1`, lower triangular, by forward substitution column by column.
+    let mut m = [[0.0; NP]; NP];
+    let inv_diag: [f64; NP] = std::array::from_fn(|i| 1.0 / l[(i, i)]);
+    for j in 0..NP {
+        m[j][j] = inv_diag[j];
+        for i in j + 1..NP {
+            let mut s = 0.0;
+            for k in j..i {
+                s += l[(i, k)] * m[k][j];
+            }
+            m[i][j] = -s * inv_diag[i];
+        }
+    }
+    let mut inv = Mat6::zeros();
+    for a in 0..NP {
+        for b in 0..=a {
+            let mut s = 0.0;
+            for k in a..NP {
+                s += m[k][a] * m[k][b];
+            }
+            inv[(a, b)] = s;
+            inv[(b, a)] = s;
+        }
+    }
+    inv
 }
 
 /// `theta` with the motion the model does not estimate set to none: a fit holds
@@ -582,6 +628,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
                         pos: Vector2<f64>,
                         vel: Vector2<f64>,
                         rot: f64,
+                        period_s: f64,
                         from_hint: bool| {
         let mut theta = start_theta(pos, vel, period_s);
         theta[IR] = rot;
@@ -603,11 +650,28 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
         position_m,
         velocity_mps,
         turn_rate_rad_s,
+        period_s: hint_period_s,
     }) = window.hint
     {
-        consider(&mut best, position_m, velocity_mps, turn_rate_rad_s, true);
-        // A hint whose residuals are a few sigma is start enough.
-        if best.as_ref().is_some_and(|b| b.cost <= good_start) {
+        // The last fit's period, where this model estimates one.
+        let period_s = hint_period_s
+            .filter(|_| model.active()[IP])
+            .unwrap_or(period_s);
+        consider(
+            &mut best,
+            position_m,
+            velocity_mps,
+            turn_rate_rad_s,
+            period_s,
+            true,
+        );
+        // A hint whose residuals are a few sigma is start enough, and so is one
+        // whose residuals are a few sigma but for gross outliers that the screen
+        // will remove (a spurious hit): the trios see the same hits.
+        if best
+            .as_mut()
+            .is_some_and(|b| b.cost <= good_start || b.clean_but_for_gross_outliers(obs, model))
+        {
             return best;
         }
     }
@@ -622,7 +686,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
         for start in 0..n {
             let (i, j, k) = (start, (start + third) % n, (start + 2 * third) % n);
             if let Some((v, _)) = paper::trio_fix(&sweep[i], &sweep[j], &sweep[k], period_s) {
-                consider(&mut best, v, Vector2::zeros(), 0.0, false);
+                consider(&mut best, v, Vector2::zeros(), 0.0, period_s, false);
                 tried += 1;
                 if tried == 2 || best.as_ref().is_some_and(|b| b.cost <= good_start) {
                     break;
@@ -653,6 +717,47 @@ impl Start {
             pass: Some(pass),
             from_hint,
         }
+    }
+
+    /// Whether the residuals, but for those the gross-outlier screen removes
+    /// (and it would accept removing), are a few sigma once the beam phase is
+    /// fitted to the rest; if so the start takes that phase. Its cost stays the
+    /// whole window's, so the fit screens.
+    fn clean_but_for_gross_outliers(&mut self, obs: &[Observation], model: Model) -> bool {
+        let Some(pass) = &self.pass else {
+            return false;
+        };
+        let (tn, p) = (self.theta[ITN], self.theta[IP]);
+        let gate =
+            |o: &Observation| (GROSS_OUTLIER_SHARE * p).max(GROSS_OUTLIER_SIGMAS * o.sigma_s);
+        let gross: Vec<usize> = pass
+            .hits
+            .iter()
+            .zip(obs)
+            .enumerate()
+            .filter(|(_, (h, o))| wrap_near_zero(h.r0 - tn, p).abs() > gate(o))
+            .map(|(i, _)| i)
+            .collect();
+        let left = obs.len() - gross.len();
+        if gross.is_empty()
+            || 6 * gross.len() > obs.len()
+            || left <= model.unknowns()
+            || kept_sensors(obs, &gross) < 3
+        {
+            return false;
+        }
+        let rest = pass
+            .hits
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !gross.contains(i))
+            .map(|(_, h)| (h.r0, h.w));
+        let (tn_rest, cost_rest) = best_phase(rest, p);
+        if cost_rest > GOOD_START_CHI2_PER_HIT * left as f64 {
+            return false;
+        }
+        self.theta[ITN] = tn_rest;
+        true
     }
 }
 
@@ -1432,7 +1537,7 @@ pub fn crlb(
     let mut theta = start_theta(position_m, velocity_mps, period_s);
     theta[ITN] = phase_for(obs, &theta);
     let (_, normal, _) = evaluate(obs, &[], &theta, model);
-    let inv = Cholesky::new(normal)?.inverse();
+    let inv = spd_inverse(&Cholesky::new(normal)?);
     let block = inv.fixed_view::<2, 2>(IX, IX).into_owned();
     block.iter().all(|x| x.is_finite()).then_some(block)
 }
@@ -1488,6 +1593,44 @@ mod tests {
     use super::*;
     use crate::evaluate;
     use crate::sim::track::Track;
+
+    #[test]
+    fn the_covariance_from_the_factor_is_the_inverse_of_the_normal_matrix() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..200 {
+            // A normal matrix as the fit builds it: J^T J of a dozen rows with
+            // columns of very different scales, identity rows for unused ones.
+            let scale: [f64; NP] = [1e4, 1e4, 1e3, 1e3, 1.0, 1e2, 1e1];
+            let mut n = Mat6::zeros();
+            for _ in 0..12 {
+                let g = Vec6::from_fn(|a, _| scale[a] * rng.random_range(-1.0..1.0));
+                n += g * g.transpose();
+            }
+            if rng.random_bool(0.5) {
+                for b in 0..NP {
+                    n[(IR, b)] = 0.0;
+                    n[(b, IR)] = 0.0;
+                }
+                n[(IR, IR)] = 1.0;
+            }
+            let chol = Cholesky::new(n).expect("positive definite");
+            let ours = spd_inverse(&chol);
+            let theirs = chol.inverse();
+            for a in 0..NP {
+                for b in 0..NP {
+                    let tol = 1e-9 * (theirs[(a, a)] * theirs[(b, b)]).sqrt();
+                    assert!(
+                        (ours[(a, b)] - theirs[(a, b)]).abs() <= tol,
+                        "({a}, {b}): {} against {}",
+                        ours[(a, b)],
+                        theirs[(a, b)]
+                    );
+                }
+            }
+            assert_eq!(ours, ours.transpose());
+        }
+    }
 
     /// `obs` of a steady window (`evaluate::steady_window`) as the solver sees it
     /// with no previous fix, at the period `fix` estimated.
