@@ -280,6 +280,10 @@ fn default_max_exclusions() -> u32 {
 // ---------------------------------------------------------------------------
 // The validated configuration.
 
+/// Sensors in a network up to which [`Network::index_of`] compares ids in turn
+/// instead of hashing (ids are unique, so both find the same index).
+const LINEAR_LOOKUP_MAX_SENSORS: usize = 16;
+
 /// The sensor network in the plane frame the solver works in.
 ///
 /// Positions are metres east and north of `origin_m` (the UTM coordinates of the
@@ -300,9 +304,16 @@ pub struct Network {
 }
 
 impl Network {
-    /// The index of a sensor id, if the network has it.
+    /// The index of a sensor id, if the network has it. A network of at most
+    /// `LINEAR_LOOKUP_MAX_SENSORS` sensors compares the ids in turn, which costs
+    /// less than hashing the id; a larger one looks it up in its hash map.
     #[must_use]
+    #[inline]
     pub fn index_of(&self, id: &str) -> Option<SensorIndex> {
+        if self.ids.len() <= LINEAR_LOOKUP_MAX_SENSORS {
+            let i = self.ids.iter().position(|s| s == id)?;
+            return u16::try_from(i).ok().map(SensorIndex);
+        }
         self.index.get(id).copied()
     }
 
@@ -1282,6 +1293,32 @@ mod tests {
         assert_eq!(keyed, 1);
         let err = default_with("BEAMFIX_AUTH__KEYS__R9", hex).expect_err("no such sensor");
         assert!(err.to_string().contains("r9"), "{err}");
+    }
+
+    #[test]
+    fn index_of_finds_every_sensor_and_no_other_id_in_small_and_large_networks() {
+        for n in [
+            3,
+            LINEAR_LOOKUP_MAX_SENSORS,
+            LINEAR_LOOKUP_MAX_SENSORS + 1,
+            40,
+        ] {
+            let sensors: Vec<RawSensor> = (0..n)
+                .map(|i| RawSensor {
+                    id: format!("R{i}"),
+                    lat: 49.0 + 0.001 * i as f64,
+                    lon: 8.0 + 0.002 * (i % 5) as f64,
+                    timing_sigma_s: None,
+                })
+                .collect();
+            let net = Network::new("t", &sensors, 1e-6, None).expect("valid network");
+            for (i, s) in sensors.iter().enumerate() {
+                assert_eq!(net.index_of(&s.id).map(SensorIndex::get), Some(i), "{n}");
+            }
+            for other in ["", "R", "r1", "R1 ", "R-1", &format!("R{n}")] {
+                assert_eq!(net.index_of(other), None, "{n} {other:?}");
+            }
+        }
     }
 
     #[test]

@@ -3,10 +3,12 @@
 //! set is the documented format of `docs/protocol.md`, extended only by optional
 //! fields.
 
-use serde::Serialize;
+use std::fmt;
+
+use serde::{Serialize, Serializer};
 
 use crate::config::Network;
-use crate::model::Hit;
+use crate::model::{Hit, SensorIndex};
 use crate::pipeline::{Fix, NoFix};
 use crate::sim::Truth;
 use crate::solver::geometry::bearing;
@@ -45,7 +47,7 @@ pub struct FixRecord<'a> {
     pub northing_m: f64,
     pub drms_m: f64,
     pub ellipse95: EllipseRecord,
-    pub sensors: Vec<&'a str>,
+    pub sensors: SensorIds<'a>,
     pub method: &'static str,
     /// Motion assumed over the window: `static`, `constant_velocity` or `snapshot`.
     pub motion: &'static str,
@@ -68,11 +70,77 @@ pub struct FixRecord<'a> {
     pub excluded: Vec<ExcludedRecord<'a>>,
 }
 
-/// Appends a JSON value with serde_json's own formatting, so that the hand-written
-/// writers below produce the same bytes as `serde_json::to_writer`.
-fn value<T: Serialize + ?Sized>(out: &mut Vec<u8>, v: &T) {
-    // Writing to a Vec cannot fail, and these types always serialise.
-    let _ = serde_json::to_writer(&mut *out, v);
+/// The ids of a fix's sensors, in the fix's order; serialises as a JSON array of
+/// strings without collecting them.
+#[derive(Clone, Copy)]
+pub struct SensorIds<'a> {
+    indices: &'a [SensorIndex],
+    ids: &'a [String],
+}
+
+impl<'a> SensorIds<'a> {
+    /// The ids in `ids` (a network's sensor ids) of `indices`.
+    #[must_use]
+    pub fn new(indices: &'a [SensorIndex], ids: &'a [String]) -> Self {
+        Self { indices, ids }
+    }
+
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = &'a str> + 'a {
+        let ids = self.ids;
+        self.indices.iter().map(move |i| ids[i.get()].as_str())
+    }
+
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.indices.is_empty()
+    }
+}
+
+impl fmt::Debug for SensorIds<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_list().entries(self.iter()).finish()
+    }
+}
+
+impl Serialize for SensorIds<'_> {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_seq(self.iter())
+    }
+}
+
+/// Whether `bytes` holds a byte JSON escapes: `"`, `\` or one below 0x20.
+fn needs_escape(bytes: &[u8]) -> bool {
+    bytes.iter().any(|&b| b < 0x20 || b == b'"' || b == b'\\')
+}
+
+/// Appends the contents of `s` as a JSON string, without its quotes, with
+/// serde_json's escaping: copied as it is when it holds nothing JSON escapes,
+/// else written by serde_json and the quotes it adds taken off.
+fn push_str_contents(out: &mut Vec<u8>, s: &str) {
+    if !needs_escape(s.as_bytes()) {
+        out.extend_from_slice(s.as_bytes());
+        return;
+    }
+    let start = out.len();
+    // Writing to a Vec cannot fail, and a str always serialises.
+    let _ = serde_json::to_writer(&mut *out, s);
+    out.pop();
+    out.remove(start);
+}
+
+/// Appends `v` as serde_json writes an f64: the shortest round-trip digits from
+/// `zmij`, and `null` when it is not finite.
+fn push_f64(out: &mut Vec<u8>, v: f64) {
+    if v.is_finite() {
+        out.extend_from_slice(zmij::Buffer::new().format_finite(v).as_bytes());
+    } else {
+        out.extend_from_slice(b"null");
+    }
+}
+
+/// Appends an integer in decimal, as serde_json writes it.
+fn push_int<I: itoa::Integer>(out: &mut Vec<u8>, v: I) {
+    out.extend_from_slice(itoa::Buffer::new().format(v).as_bytes());
 }
 
 impl FixRecord<'_> {
@@ -81,72 +149,90 @@ impl FixRecord<'_> {
     /// writes one per hit and the generic path spends most of its time escaping
     /// the constant field names.
     pub fn write_line(&self, out: &mut Vec<u8>) {
-        out.extend_from_slice(b"{\"type\":");
-        value(out, self.kind);
-        out.extend_from_slice(b",\"emitter\":");
-        value(out, self.emitter);
-        out.extend_from_slice(b",\"t_ns\":");
-        value(out, &self.t_ns);
-        out.extend_from_slice(b",\"lat\":");
-        value(out, &self.lat);
-        out.extend_from_slice(b",\"lon\":");
-        value(out, &self.lon);
-        out.extend_from_slice(b",\"utm_zone\":");
-        value(out, self.utm_zone);
-        out.extend_from_slice(b",\"easting_m\":");
-        value(out, &self.easting_m);
-        out.extend_from_slice(b",\"northing_m\":");
-        value(out, &self.northing_m);
-        out.extend_from_slice(b",\"drms_m\":");
-        value(out, &self.drms_m);
-        out.extend_from_slice(b",\"ellipse95\":{\"semi_major_m\":");
-        value(out, &self.ellipse95.semi_major_m);
-        out.extend_from_slice(b",\"semi_minor_m\":");
-        value(out, &self.ellipse95.semi_minor_m);
-        out.extend_from_slice(b",\"orientation_deg\":");
-        value(out, &self.ellipse95.orientation_deg);
-        out.extend_from_slice(b"},\"sensors\":[");
+        out.extend_from_slice(br#"{"type":""#);
+        push_str_contents(out, self.kind);
+        out.extend_from_slice(br#"","emitter":""#);
+        push_str_contents(out, self.emitter);
+        out.extend_from_slice(br#"","t_ns":"#);
+        push_int(out, self.t_ns);
+        out.extend_from_slice(br#","lat":"#);
+        push_f64(out, self.lat);
+        out.extend_from_slice(br#","lon":"#);
+        push_f64(out, self.lon);
+        out.extend_from_slice(br#","utm_zone":""#);
+        push_str_contents(out, self.utm_zone);
+        out.extend_from_slice(br#"","easting_m":"#);
+        push_f64(out, self.easting_m);
+        out.extend_from_slice(br#","northing_m":"#);
+        push_f64(out, self.northing_m);
+        out.extend_from_slice(br#","drms_m":"#);
+        push_f64(out, self.drms_m);
+        out.extend_from_slice(br#","ellipse95":{"semi_major_m":"#);
+        push_f64(out, self.ellipse95.semi_major_m);
+        out.extend_from_slice(br#","semi_minor_m":"#);
+        push_f64(out, self.ellipse95.semi_minor_m);
+        out.extend_from_slice(br#","orientation_deg":"#);
+        push_f64(out, self.ellipse95.orientation_deg);
+        out.extend_from_slice(br#"},"sensors":["#);
         for (i, s) in self.sensors.iter().enumerate() {
-            if i > 0 {
-                out.push(b',');
-            }
-            value(out, *s);
+            out.extend_from_slice(if i == 0 { b"\"" } else { br#"",""# });
+            push_str_contents(out, s);
         }
-        out.extend_from_slice(b"],\"method\":");
-        value(out, self.method);
-        out.extend_from_slice(b",\"motion\":");
-        value(out, self.motion);
+        if !self.sensors.is_empty() {
+            out.push(b'"');
+        }
+        out.extend_from_slice(br#"],"method":""#);
+        push_str_contents(out, self.method);
+        out.extend_from_slice(br#"","motion":""#);
+        push_str_contents(out, self.motion);
+        out.push(b'"');
         if let Some(v) = self.sog_mps {
-            out.extend_from_slice(b",\"sog_mps\":");
-            value(out, &v);
+            out.extend_from_slice(br#","sog_mps":"#);
+            push_f64(out, v);
         }
         if let Some(v) = self.cog_deg {
-            out.extend_from_slice(b",\"cog_deg\":");
-            value(out, &v);
+            out.extend_from_slice(br#","cog_deg":"#);
+            push_f64(out, v);
         }
         if let Some(v) = self.rot_deg_s {
-            out.extend_from_slice(b",\"rot_deg_s\":");
-            value(out, &v);
+            out.extend_from_slice(br#","rot_deg_s":"#);
+            push_f64(out, v);
         }
-        out.extend_from_slice(b",\"period_s\":");
-        value(out, &self.period_s);
+        out.extend_from_slice(br#","period_s":"#);
+        push_f64(out, self.period_s);
         if let Some(v) = self.period_sigma_s {
-            out.extend_from_slice(b",\"period_sigma_s\":");
-            value(out, &v);
+            out.extend_from_slice(br#","period_sigma_s":"#);
+            push_f64(out, v);
         }
-        out.extend_from_slice(b",\"hdop\":");
-        value(out, &self.hdop);
+        out.extend_from_slice(br#","hdop":"#);
+        push_f64(out, self.hdop);
         if let Some(v) = self.chi2 {
-            out.extend_from_slice(b",\"chi2\":");
-            value(out, &v);
+            out.extend_from_slice(br#","chi2":"#);
+            push_f64(out, v);
         }
-        out.extend_from_slice(b",\"dof\":");
-        value(out, &self.dof);
-        out.extend_from_slice(b",\"hits\":");
-        value(out, &self.hits);
+        out.extend_from_slice(br#","dof":"#);
+        push_int(out, self.dof);
+        out.extend_from_slice(br#","hits":"#);
+        push_int(out, self.hits);
         if !self.excluded.is_empty() {
-            out.extend_from_slice(b",\"excluded\":");
-            value(out, &self.excluded);
+            out.extend_from_slice(br#","excluded":["#);
+            for (i, x) in self.excluded.iter().enumerate() {
+                out.extend_from_slice(if i == 0 {
+                    br#"{"sensor":""#
+                } else {
+                    br#",{"sensor":""#
+                });
+                push_str_contents(out, x.sensor);
+                out.extend_from_slice(br#"","t_ns":"#);
+                push_int(out, x.t_ns);
+                if let Some(reason) = x.reason {
+                    out.extend_from_slice(br#","reason":""#);
+                    push_str_contents(out, reason);
+                    out.push(b'"');
+                }
+                out.push(b'}');
+            }
+            out.push(b']');
         }
         out.extend_from_slice(b"}\n");
     }
@@ -183,7 +269,7 @@ impl<'a> FixRecord<'a> {
                 semi_minor_m: e.semi_minor_m,
                 orientation_deg: e.orientation_deg,
             },
-            sensors: fix.sensors.iter().map(|&i| net.id(i)).collect(),
+            sensors: SensorIds::new(&fix.sensors, &net.ids),
             method: s.method.as_str(),
             motion: s.motion.as_str(),
             sog_mps: sog,
@@ -317,6 +403,7 @@ mod tests {
     use crate::config::Config;
     use crate::pipeline::{Output, Pipeline};
     use crate::sim::Scenario;
+    use proptest::prelude::*;
 
     #[test]
     fn the_hand_written_fix_line_is_byte_identical_to_serde() {
@@ -339,5 +426,187 @@ mod tests {
             }
         }
         assert!(checked > 1000, "{checked}");
+    }
+
+    /// A record whose text fields are `text`, whose sensors are `ids` (the last
+    /// one also excluded, once with and once without a reason) and whose numbers
+    /// are `x`, with every optional number present.
+    fn record<'a>(
+        ids: &'a [String],
+        indices: &'a [SensorIndex],
+        text: &'a str,
+        x: f64,
+    ) -> FixRecord<'a> {
+        let last = ids.last().map_or("", String::as_str);
+        FixRecord {
+            kind: "fix",
+            emitter: text,
+            t_ns: -1_696_328_102_123_456_789,
+            lat: x,
+            lon: -x,
+            utm_zone: text,
+            easting_m: x * 3.0,
+            northing_m: x / 7.0,
+            drms_m: x,
+            ellipse95: EllipseRecord {
+                semi_major_m: x,
+                semi_minor_m: -x,
+                orientation_deg: x * 0.1,
+            },
+            sensors: SensorIds::new(indices, ids),
+            method: "gauss_newton",
+            motion: "constant_velocity",
+            sog_mps: Some(x),
+            cog_deg: Some(-x),
+            rot_deg_s: Some(x / 3.0),
+            period_s: x,
+            period_sigma_s: Some(x),
+            hdop: x,
+            chi2: Some(x),
+            dof: u32::MAX,
+            hits: usize::MAX,
+            excluded: vec![
+                ExcludedRecord {
+                    sensor: last,
+                    t_ns: i64::MIN,
+                    reason: Some(EXCLUDED_BY_SENSOR_HEALTH),
+                },
+                ExcludedRecord {
+                    sensor: last,
+                    t_ns: i64::MAX,
+                    reason: None,
+                },
+            ],
+        }
+    }
+
+    fn indices(n: usize) -> Vec<SensorIndex> {
+        (0..n)
+            .map(|i| SensorIndex(u16::try_from(i).expect("few sensors")))
+            .collect()
+    }
+
+    fn assert_written_as_serde_json_writes_it(rec: &FixRecord<'_>) {
+        let mut manual = Vec::new();
+        rec.write_line(&mut manual);
+        let mut generic = serde_json::to_vec(rec).expect("serialises");
+        generic.push(b'\n');
+        assert_eq!(
+            String::from_utf8_lossy(&manual),
+            String::from_utf8_lossy(&generic)
+        );
+        assert_eq!(manual, generic);
+    }
+
+    #[test]
+    fn ids_with_quotes_backslashes_control_characters_and_unicode_are_escaped_as_serde_json_escapes_them(
+    ) {
+        let odd = [
+            "",
+            "\"",
+            "\\",
+            "R\"1\\",
+            "tab\there",
+            "new\nline\r",
+            "\u{0}\u{1}\u{8}\u{c}\u{1f}",
+            "\u{7f}del",
+            "é-ß-日本",
+            "\u{1d11e}",
+            "\u{2028}\u{2029}",
+            "/slash</script>",
+        ];
+        for text in odd {
+            let ids: Vec<String> = odd.iter().map(|s| format!("{s}{text}")).collect();
+            let idx = indices(ids.len());
+            assert_written_as_serde_json_writes_it(&record(&ids, &idx, text, 1.5));
+        }
+    }
+
+    #[test]
+    fn only_quotes_backslashes_and_control_bytes_need_escaping() {
+        for b in 0..=u8::MAX {
+            let escaped = b < 0x20 || b == b'"' || b == b'\\';
+            assert_eq!(needs_escape(&[b'a', b, b'a']), escaped, "{b:#x}");
+        }
+        assert!(!needs_escape(b""));
+        assert!(!needs_escape("\u{1d11e}é日本 ~!\u{7f}".as_bytes()));
+    }
+
+    #[test]
+    fn non_finite_numbers_are_written_as_null_as_serde_json_writes_them() {
+        let ids = vec!["R1".to_owned(), "R2".to_owned()];
+        let idx = indices(ids.len());
+        for x in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let rec = record(&ids, &idx, "E-1", x);
+            assert_written_as_serde_json_writes_it(&rec);
+            let mut line = Vec::new();
+            rec.write_line(&mut line);
+            assert!(String::from_utf8_lossy(&line).contains("\"lat\":null"));
+        }
+    }
+
+    #[test]
+    fn extreme_and_awkward_numbers_are_written_as_serde_json_writes_them() {
+        let ids = vec!["R1".to_owned()];
+        let idx = indices(ids.len());
+        for x in [
+            0.0,
+            -0.0,
+            1.0,
+            0.1,
+            1e-7,
+            1e15,
+            1e16,
+            1e21,
+            1e22,
+            123_456_789.123_456_78,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            f64::from_bits(1),
+            f64::EPSILON,
+            5e-324,
+        ] {
+            assert_written_as_serde_json_writes_it(&record(&ids, &idx, "E-1", x));
+        }
+    }
+
+    #[test]
+    fn absent_optional_fields_no_sensors_and_no_exclusions_are_written_as_serde_json_writes_them() {
+        let ids: Vec<String> = Vec::new();
+        let idx = indices(0);
+        let mut rec = record(&ids, &idx, "E-1", 2.0);
+        rec.sog_mps = None;
+        rec.cog_deg = None;
+        rec.rot_deg_s = None;
+        rec.period_sigma_s = None;
+        rec.chi2 = None;
+        rec.excluded.clear();
+        assert_written_as_serde_json_writes_it(&rec);
+    }
+
+    #[test]
+    fn sensor_ids_are_written_in_the_order_of_their_indices() {
+        let ids = vec!["A".to_owned(), "B".to_owned(), "C".to_owned()];
+        let idx = vec![SensorIndex(2), SensorIndex(0), SensorIndex(1)];
+        let sensors = SensorIds::new(&idx, &ids);
+        assert_eq!(sensors.iter().collect::<Vec<_>>(), ["C", "A", "B"]);
+        assert_eq!(
+            serde_json::to_string(&sensors).expect("serialises"),
+            r#"["C","A","B"]"#
+        );
+        assert_eq!(format!("{sensors:?}"), r#"["C", "A", "B"]"#);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        #[test]
+        fn any_text_and_any_number_are_written_as_serde_json_writes_them(
+            text in any::<String>(),
+            ids in proptest::collection::vec(any::<String>(), 0..4),
+            bits in any::<u64>(),
+        ) {
+            let idx = indices(ids.len());
+            assert_written_as_serde_json_writes_it(&record(&ids, &idx, &text, f64::from_bits(bits)));
+        }
     }
 }
