@@ -248,11 +248,11 @@ fn mirror_cov(c: &Matrix2<f64>) -> Matrix2<f64> {
 /// set beats hashing).
 #[must_use]
 pub fn distinct_sensors(obs: &[Observation]) -> usize {
-    // A network's first 128 sensors as bits; the pairwise test beyond them.
-    let mut seen = 0_u128;
+    // A network's first 64 sensors as bits; the pairwise test beyond them.
+    let mut seen = 0_u64;
     let mut n = 0;
     for (i, o) in obs.iter().enumerate() {
-        let fresh = match 1_u128.checked_shl(u32::from(o.sensor.0)) {
+        let fresh = match 1_u64.checked_shl(u32::from(o.sensor.0)) {
             Some(bit) => {
                 let fresh = seen & bit == 0;
                 seen |= bit;
@@ -358,11 +358,8 @@ mod tests {
     fn sensors_are_counted_once_however_often_and_whatever_their_index() {
         assert_eq!(distinct_sensors(&obs_of(&[])), 0);
         assert_eq!(distinct_sensors(&obs_of(&[3, 1, 3, 2, 1])), 3);
-        assert_eq!(distinct_sensors(&obs_of(&[127, 0, 127])), 2);
-        // Past the bit set's 128 sensors.
-        assert_eq!(
-            distinct_sensors(&obs_of(&[128, 500, 128, 127, 500, 65535])),
-            4
-        );
+        assert_eq!(distinct_sensors(&obs_of(&[63, 0, 63])), 2);
+        // Past the bit set's 64 sensors.
+        assert_eq!(distinct_sensors(&obs_of(&[64, 500, 64, 63, 500, 65535])), 4);
     }
 }
