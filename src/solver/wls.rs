@@ -728,24 +728,20 @@ impl Start {
             return false;
         };
         let (tn, p) = (self.theta[ITN], self.theta[IP]);
-        let gate =
-            |o: &Observation| (GROSS_OUTLIER_SHARE * p).max(GROSS_OUTLIER_SIGMAS * o.sigma_s);
         let gross: Vec<usize> = pass
             .hits
             .iter()
             .zip(obs)
             .enumerate()
-            .filter(|(_, (h, o))| wrap_near_zero(h.r0 - tn, p).abs() > gate(o))
+            .filter(|(_, (h, o))| {
+                wrap_near_zero(h.r0 - tn, p).abs() > gross_outlier_gate_s(p, o.sigma_s)
+            })
             .map(|(i, _)| i)
             .collect();
-        let left = obs.len() - gross.len();
-        if gross.is_empty()
-            || 6 * gross.len() > obs.len()
-            || left <= model.unknowns()
-            || kept_sensors(obs, &gross) < 3
-        {
+        if gross.is_empty() || !screen_may_exclude(obs, &gross, gross.len(), model) {
             return false;
         }
+        let left = obs.len() - gross.len();
         let rest = pass
             .hits
             .iter()
@@ -846,11 +842,10 @@ fn screen_gross_outliers(
     model: Model,
     excluded: &mut Vec<usize>,
 ) -> Result<(), SolveError> {
-    let gate_s = GROSS_OUTLIER_SHARE * theta0[IP];
     let before = excluded.len();
     for (i, o) in obs.iter().enumerate() {
         let (r, _) = residual_and_gradient(o, theta0);
-        if r.abs() > gate_s.max(GROSS_OUTLIER_SIGMAS * o.sigma_s) && !excluded.contains(&i) {
+        if r.abs() > gross_outlier_gate_s(theta0[IP], o.sigma_s) && !excluded.contains(&i) {
             excluded.push(i);
         }
     }
@@ -858,12 +853,25 @@ fn screen_gross_outliers(
     if gross == 0 {
         return Ok(());
     }
-    let left = obs.len() - excluded.len();
-    if 6 * gross > obs.len() || left <= model.unknowns() || kept_sensors(obs, excluded) < 3 {
+    if !screen_may_exclude(obs, excluded, gross, model) {
         excluded.truncate(before);
         return Err(SolveError::NoConvergence { iterations: 0 });
     }
     Ok(())
+}
+
+/// The residual (s) past which a hit is a gross outlier, for the period
+/// `period_s` and the hit's timing sigma `sigma_s`.
+fn gross_outlier_gate_s(period_s: f64, sigma_s: f64) -> f64 {
+    (GROSS_OUTLIER_SHARE * period_s).max(GROSS_OUTLIER_SIGMAS * sigma_s)
+}
+
+/// Whether the screen may leave out `excluded`, of which `gross` are its own:
+/// not when more than a sixth of the hits look gross, or too few would be left
+/// to check the rest (then the start is to blame, not the hits).
+fn screen_may_exclude(obs: &[Observation], excluded: &[usize], gross: usize, model: Model) -> bool {
+    let left = obs.len() - excluded.len();
+    6 * gross <= obs.len() && left > model.unknowns() && kept_sensors(obs, excluded) >= 3
 }
 
 /// Fits `model` from `theta0`, then tests the residuals and excludes the worst hit
