@@ -28,7 +28,7 @@ fn bench(c: &mut Criterion) {
             position_m: fix.solution.position_m + Vector2::new(0.3, -0.2),
             velocity_mps: Vector2::zeros(),
             turn_rate_rad_s: 0.0,
-            period_s: None,
+            period_s: Some(fix.solution.period_s),
         }),
         ..cold
     };
@@ -57,7 +57,7 @@ fn bench(c: &mut Criterion) {
             position_m: fix.solution.position_m + Vector2::new(0.3, -0.2),
             velocity_mps: velocity,
             turn_rate_rad_s: 0.0,
-            period_s: None,
+            period_s: Some(fix.solution.period_s),
         }),
         antenna_rate: Some(RatePrior {
             rate_rad_s: std::f64::consts::TAU / 2.4,

@@ -49,7 +49,7 @@ fn main() {
             position_m: fix.solution.position_m + Vector2::new(0.3, -0.2),
             velocity_mps: fix.solution.velocity.map_or(Vector2::zeros(), |(v, _)| v),
             turn_rate_rad_s: fix.solution.turn_rate_rad_s.unwrap_or(0.0),
-            period_s: None,
+            period_s: Some(fix.solution.period_s),
         }),
         antenna_rate: moving.then_some(RatePrior {
             rate_rad_s: std::f64::consts::TAU / 2.4,

@@ -523,10 +523,11 @@ mod tests {
     }
 
     #[test]
-    fn only_quotes_backslashes_and_control_bytes_need_escaping() {
-        for b in 0..=u8::MAX {
-            let escaped = b < 0x20 || b == b'"' || b == b'\\';
-            assert_eq!(needs_escape(&[b'a', b, b'a']), escaped, "{b:#x}");
+    fn a_byte_needs_escaping_exactly_when_serde_json_escapes_it() {
+        for b in 0..=0x7f_u8 {
+            let text = format!("a{}a", char::from(b));
+            let escaped = serde_json::to_string(&text).expect("a string") != format!("\"{text}\"");
+            assert_eq!(needs_escape(text.as_bytes()), escaped, "{b:#x}");
         }
         assert!(!needs_escape(b""));
         assert!(!needs_escape("\u{1d11e}é日本 ~!\u{7f}".as_bytes()));

@@ -42,9 +42,11 @@ pub struct Hint {
     pub velocity_mps: Vector2<f64>,
     /// Rate of turn, rad/s clockwise (zero when the last fit modelled none).
     pub turn_rate_rad_s: f64,
-    /// The beam period the last fit found (s). The window's own estimate, from
-    /// the intervals between a sensor's hits, is off by milliseconds for a
-    /// moving vessel, whose bearing from the sensor changes in between.
+    /// The beam period of the last fit (s): its estimate, or the period it held.
+    /// It starts a fit that estimates the period, when it is within 3 % of the
+    /// window's own estimate; that estimate, from the intervals between a
+    /// sensor's hits, is off by milliseconds for a moving vessel, whose bearing
+    /// from the sensor turns in between. `None`: the window's estimate starts.
     pub period_s: Option<f64>,
 }
 
@@ -244,8 +246,8 @@ fn mirror_cov(c: &Matrix2<f64>) -> Matrix2<f64> {
     Matrix2::new(c[(0, 0)], -c[(0, 1)], -c[(1, 0)], c[(1, 1)])
 }
 
-/// Number of distinct sensors among the observations (they are few, so a bit
-/// set beats hashing).
+/// Number of distinct sensors among the observations: a bit set over the
+/// sensor indices, which are small (a network's order in its config).
 #[must_use]
 pub fn distinct_sensors(obs: &[Observation]) -> usize {
     // A network's first 64 sensors as bits; the pairwise test beyond them.

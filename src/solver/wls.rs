@@ -57,6 +57,9 @@ const POSITION_TOLERANCE_M: f64 = 1e-8;
 /// of the order of its square. (At 1e-4, half the fits paid a pass for a step of
 /// a hundredth of a sigma.)
 const COST_TOLERANCE: f64 = 1e-3;
+/// Relative distance from the window's period estimate within which the previous
+/// fix's period starts the fit.
+const HINT_PERIOD_TOLERANCE: f64 = 0.03;
 /// A previous fix moving faster than this (m/s) starts the next window's fit with
 /// a velocity.
 const HINT_MOVING_MPS: f64 = 0.2;
@@ -64,11 +67,15 @@ const HINT_MOVING_MPS: f64 = 0.2;
 /// `GROSS_OUTLIER_SIGMAS`) mark a hit as a gross outlier.
 const GROSS_OUTLIER_SHARE: f64 = 0.05;
 const GROSS_OUTLIER_SIGMAS: f64 = 50.0;
+/// The screen blames the start, not the hits, when more than one hit in this
+/// many looks gross.
+const GROSS_OUTLIERS_AT_MOST_ONE_IN: usize = 6;
 /// Degrees of freedom a window must keep after any exclusion for its fix to stand.
 const MIN_DOF_AFTER_EXCLUSION: u32 = 3;
 /// A starting point whose cost is at most this per hit (residuals of ten sigma,
-/// where one spurious hit costs a million) needs no other candidates and has no
-/// gross outliers to screen.
+/// where one spurious hit costs a million) has no gross outliers to screen; a
+/// hint that meets it, with or without its gross outliers, needs no other
+/// candidates.
 const GOOD_START_CHI2_PER_HIT: f64 = 100.0;
 /// Turn-rate significance test: chi-square(1) upper quantile at 1 %.
 const TURN_SIGNIFICANCE_CHI2: f64 = 6.634_896_601_021_214;
@@ -614,10 +621,12 @@ fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) ->
     ])
 }
 
-/// The starting point: the hint when its phase-matched residual cost over all
-/// hits is a few sigma a hit; otherwise the cheapest of the hint and the
-/// closed-form fixes of up to two trios of the newest rotation, the second
-/// tried only when the first is not a few sigma either.
+/// The starting point: the hint (at the last fit's period, where the model
+/// estimates one) when its phase-matched residual cost over all hits is a few
+/// sigma a hit, or is but for gross outliers that the screen then removes;
+/// otherwise the cheapest of the hint and the closed-form fixes of up to two
+/// trios of the newest rotation, the second tried only when the first is not a
+/// few sigma either.
 fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
     let obs = window.obs;
     let good_start = good_start_cost(obs);
@@ -653,16 +662,20 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
         period_s: hint_period_s,
     }) = window.hint
     {
-        // The last fit's period, where this model estimates one.
-        let period_s = hint_period_s
-            .filter(|_| model.active()[IP])
+        // The last fit's period, where this model estimates one and the
+        // window's estimate has not moved away from it (a radar that changed
+        // its speed).
+        let start_period_s = hint_period_s
+            .filter(|p| {
+                model.active()[IP] && (p - period_s).abs() <= HINT_PERIOD_TOLERANCE * period_s
+            })
             .unwrap_or(period_s);
         consider(
             &mut best,
             position_m,
             velocity_mps,
             turn_rate_rad_s,
-            period_s,
+            start_period_s,
             true,
         );
         // A hint whose residuals are a few sigma is start enough, and so is one
@@ -670,7 +683,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
         // will remove (a spurious hit): the trios see the same hits.
         if best
             .as_mut()
-            .is_some_and(|b| b.cost <= good_start || b.clean_but_for_gross_outliers(obs, model))
+            .is_some_and(|b| b.cost <= good_start || b.rephase_without_gross_outliers(obs, model))
         {
             return best;
         }
@@ -698,7 +711,9 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
 }
 
 /// A starting point: the parameters with their best beam phase, the cost there
-/// and the pass it came from.
+/// and the pass it came from. (A hint rephased without its gross outliers keeps
+/// the cost of the whole window, at the pass's phase, so that the fit screens;
+/// `fit` then does not reuse the pass, whose phase differs.)
 struct Start {
     theta: Vec6,
     cost: f64,
@@ -720,24 +735,27 @@ impl Start {
     }
 
     /// Whether the residuals, but for those the gross-outlier screen removes
-    /// (and it would accept removing), are a few sigma once the beam phase is
-    /// fitted to the rest; if so the start takes that phase. Its cost stays the
-    /// whole window's, so the fit screens.
-    fn clean_but_for_gross_outliers(&mut self, obs: &[Observation], model: Model) -> bool {
+    /// (and would accept removing), are a few sigma once the beam phase is
+    /// fitted to the rest; if so the start takes that phase. The screen at the
+    /// new phase must find the same hits gross, so that it removes exactly
+    /// those. Its cost stays the whole window's, so the fit screens.
+    fn rephase_without_gross_outliers(&mut self, obs: &[Observation], model: Model) -> bool {
         let Some(pass) = &self.pass else {
             return false;
         };
-        let (tn, p) = (self.theta[ITN], self.theta[IP]);
-        let gross: Vec<usize> = pass
-            .hits
-            .iter()
-            .zip(obs)
-            .enumerate()
-            .filter(|(_, (h, o))| {
-                wrap_near_zero(h.r0 - tn, p).abs() > gross_outlier_gate_s(p, o.sigma_s)
-            })
-            .map(|(i, _)| i)
-            .collect();
+        let p = self.theta[IP];
+        let gross_at = |tn: f64| -> Vec<usize> {
+            pass.hits
+                .iter()
+                .zip(obs)
+                .enumerate()
+                .filter(|(_, (h, o))| {
+                    wrap_near_zero(h.r0 - tn, p).abs() > gross_outlier_gate_s(p, o.sigma_s)
+                })
+                .map(|(i, _)| i)
+                .collect()
+        };
+        let gross = gross_at(self.theta[ITN]);
         if gross.is_empty() || !screen_may_exclude(obs, &gross, gross.len(), model) {
             return false;
         }
@@ -749,7 +767,7 @@ impl Start {
             .filter(|(i, _)| !gross.contains(i))
             .map(|(_, h)| (h.r0, h.w));
         let (tn_rest, cost_rest) = best_phase(rest, p);
-        if cost_rest > GOOD_START_CHI2_PER_HIT * left as f64 {
+        if cost_rest > GOOD_START_CHI2_PER_HIT * left as f64 || gross_at(tn_rest) != gross {
             return false;
         }
         self.theta[ITN] = tn_rest;
@@ -867,11 +885,14 @@ fn gross_outlier_gate_s(period_s: f64, sigma_s: f64) -> f64 {
 }
 
 /// Whether the screen may leave out `excluded`, of which `gross` are its own:
-/// not when more than a sixth of the hits look gross, or too few would be left
-/// to check the rest (then the start is to blame, not the hits).
+/// not when more than one hit in [`GROSS_OUTLIERS_AT_MOST_ONE_IN`] looks gross,
+/// or too few would be left to check the rest (then the start is to blame, not
+/// the hits).
 fn screen_may_exclude(obs: &[Observation], excluded: &[usize], gross: usize, model: Model) -> bool {
     let left = obs.len() - excluded.len();
-    6 * gross <= obs.len() && left > model.unknowns() && kept_sensors(obs, excluded) >= 3
+    GROSS_OUTLIERS_AT_MOST_ONE_IN * gross <= obs.len()
+        && left > model.unknowns()
+        && kept_sensors(obs, excluded) >= 3
 }
 
 /// Fits `model` from `theta0`, then tests the residuals and excludes the worst hit
@@ -1243,7 +1264,13 @@ fn first_fit(
     );
     if result.is_err() && model.motion == FitMotion::ConstantTurn {
         model = model.with_motion(FitMotion::ConstantVelocity);
-        result = Attempt::run(window, theta0, model, cfg, Vec::new(), screen);
+        // The start may carry the last turn fit's beam period; a model that
+        // holds the period holds the window's.
+        let mut theta = theta0;
+        if !model.active()[IP] {
+            theta[IP] = period_s;
+        }
+        result = Attempt::run(window, theta, model, cfg, Vec::new(), screen);
     }
     // Whether another start might do better. Not when the fit converged next
     // to the previous fix's prediction (the vessel's basin), nor when only
@@ -1636,7 +1663,8 @@ mod tests {
                     );
                 }
             }
-            assert_eq!(ours, ours.transpose());
+            let residual = (n * ours - Mat6::identity()).abs().max();
+            assert!(residual < 1e-6, "N N^-1 - I reaches {residual}");
         }
     }
 
