@@ -107,8 +107,8 @@ pub enum Grouped<'a> {
 /// between them.
 #[derive(Debug, Clone)]
 pub struct PeriodEstimator {
-    /// The recent samples in arrival order, a ring of which `next` is the oldest
-    /// once full.
+    /// The recent samples, a ring written at `next`; once it is full, the
+    /// sample at `next` is the one the next push evicts.
     samples: [f64; PERIOD_SAMPLES],
     /// The same samples in ascending order (`f64::total_cmp`), kept as each one
     /// comes and goes, so that the median is a read rather than a sort per hit.
