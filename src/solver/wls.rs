@@ -615,6 +615,16 @@ fn without_inactive_motion(mut theta: Vec6, model: Model) -> Vec6 {
     theta
 }
 
+/// The start `theta` for `model`: one that holds the period holds the
+/// window's `period_s`, whatever period the start carries (a start from the
+/// hint carries the last fit's beam period, which a turn changes).
+fn start_for(mut theta: Vec6, model: Model, period_s: f64) -> Vec6 {
+    if !model.active()[IP] {
+        theta[IP] = period_s;
+    }
+    theta
+}
+
 fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) -> Vec6 {
     Vec6::from([
         position.x, position.y, velocity.x, velocity.y, 0.0, period_s, 0.0,
@@ -1264,12 +1274,7 @@ fn first_fit(
     );
     if result.is_err() && model.motion == FitMotion::ConstantTurn {
         model = model.with_motion(FitMotion::ConstantVelocity);
-        // The start may carry the last turn fit's beam period; a model that
-        // holds the period holds the window's.
-        let mut theta = theta0;
-        if !model.active()[IP] {
-            theta[IP] = period_s;
-        }
+        let theta = start_for(theta0, model, period_s);
         result = Attempt::run(window, theta, model, cfg, Vec::new(), screen);
     }
     // Whether another start might do better. Not when the fit converged next
@@ -1628,6 +1633,26 @@ mod tests {
     use super::*;
     use crate::evaluate;
     use crate::sim::track::Track;
+
+    #[test]
+    fn a_model_that_holds_the_period_starts_at_the_windows_not_the_hints() {
+        let known = Model {
+            motion: FitMotion::ConstantVelocity,
+            period_known: true,
+            rate_prior: None,
+        };
+        let mut theta = start_theta(Vector2::new(10.0, 20.0), Vector2::new(3.0, 0.0), 2.45);
+        theta[IR] = 0.1;
+        assert_eq!(start_for(theta, known, 2.4)[IP], 2.4);
+        // A turn fit and a fit that estimates the period keep the start's.
+        let turn = known.with_motion(FitMotion::ConstantTurn);
+        let estimated = Model {
+            period_known: false,
+            ..known
+        };
+        assert_eq!(start_for(theta, turn, 2.4), theta);
+        assert_eq!(start_for(theta, estimated, 2.4), theta);
+    }
 
     #[test]
     fn the_covariance_from_the_factor_is_the_inverse_of_the_normal_matrix() {
