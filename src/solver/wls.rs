@@ -615,9 +615,10 @@ fn without_inactive_motion(mut theta: Vec6, model: Model) -> Vec6 {
     theta
 }
 
-/// The start `theta` for `model`: one that holds the period holds the
-/// window's `period_s`, whatever period the start carries (a start from the
-/// hint carries the last fit's beam period, which a turn changes).
+/// The start `theta` for `model`: one that holds the period holds `period_s`,
+/// whatever period the start carries (a start from the hint carries the last
+/// fit's beam period, which a turn changes). Every fit's start passes through
+/// here ([`fit_with_integrity`]).
 fn start_for(mut theta: Vec6, model: Model, period_s: f64) -> Vec6 {
     if !model.active()[IP] {
         theta[IP] = period_s;
@@ -922,6 +923,10 @@ fn fit_with_integrity(
     start: Option<&PhasedPass>,
 ) -> Result<Fit, Failed> {
     let obs = window.obs;
+    // A model that holds the period holds the window's (then known) one, from
+    // whatever start: a start from the hint may carry the last turn fit's beam
+    // period, as the straight-line fallback of a failed turn fit does.
+    let theta0 = start_for(theta0, model, window.period_s);
     if screen {
         screen_gross_outliers(obs, &theta0, model, excluded).map_err(Failed::before_fit)?;
     }
@@ -1274,8 +1279,7 @@ fn first_fit(
     );
     if result.is_err() && model.motion == FitMotion::ConstantTurn {
         model = model.with_motion(FitMotion::ConstantVelocity);
-        let theta = start_for(theta0, model, period_s);
-        result = Attempt::run(window, theta, model, cfg, Vec::new(), screen);
+        result = Attempt::run(window, theta0, model, cfg, Vec::new(), screen);
     }
     // Whether another start might do better. Not when the fit converged next
     // to the previous fix's prediction (the vessel's basin), nor when only
