@@ -161,6 +161,17 @@ impl PeriodEstimator {
         self.sorted[self.len / 2]
     }
 
+    /// The samples in the order they came: a full ring starts at `next`, its
+    /// oldest; one not yet full holds them from the start.
+    fn oldest_first(&self) -> impl Iterator<Item = f64> + '_ {
+        let start = if self.len == PERIOD_SAMPLES {
+            self.next
+        } else {
+            0
+        };
+        (0..self.len).map(move |i| self.samples[(start + i) % PERIOD_SAMPLES])
+    }
+
     /// Feeds the interval between two successive hits of one sensor.
     pub fn observe(&mut self, interval_s: f64, min_s: f64, max_s: f64) {
         match self.estimate_s {
@@ -195,12 +206,14 @@ impl PeriodEstimator {
         }
     }
 
+    /// Keeps only the samples within the tolerance of `around`, oldest first,
+    /// and returns their median.
     fn median_of_agreeing(&mut self, around: f64) -> f64 {
         let mut kept = [0.0; PERIOD_SAMPLES];
         let mut n = 0;
-        for s in &self.samples[..self.len] {
+        for s in self.oldest_first() {
             if (s - around).abs() <= PERIOD_TOLERANCE * around {
-                kept[n] = *s;
+                kept[n] = s;
                 n += 1;
             }
         }
@@ -606,6 +619,34 @@ mod tests {
     }
 
     #[test]
+    fn the_bootstrap_keeps_its_agreeing_samples_oldest_first_after_the_ring_wrapped() {
+        let mut est = PeriodEstimator::default();
+        // Intervals 4 % apart agree with none before them: they fill the ring
+        // and wrap it, so the newest sit at its start.
+        let disagreeing: Vec<f64> = (0..PERIOD_SAMPLES + 3)
+            .map(|i| 1.1 * 1.04_f64.powi(i32::try_from(i).expect("small")))
+            .collect();
+        for &s in &disagreeing {
+            est.observe(s, 1.0, 4.0);
+        }
+        assert_eq!(est.estimate_s(), None);
+        // One that agrees with a sample from the middle of the ring, which is
+        // older than the one it lands beside.
+        let old = disagreeing[8];
+        est.observe(old * 1.001, 1.0, 4.0);
+        assert!(est.estimate_s().is_some());
+        let kept: Vec<f64> = est.oldest_first().collect();
+        assert_eq!(kept, vec![old, old * 1.001]);
+        // So the ring evicts the older first once it is full again.
+        for _ in 0..PERIOD_SAMPLES - 1 {
+            est.observe(old * 1.002, 1.0, 4.0);
+        }
+        let kept: Vec<f64> = est.oldest_first().collect();
+        assert_eq!(kept.len(), PERIOD_SAMPLES);
+        assert_eq!(kept[0], old * 1.001, "{kept:?}");
+    }
+
+    #[test]
     fn the_period_is_the_median_of_the_last_samples_as_they_come_and_go() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
@@ -620,7 +661,7 @@ mod tests {
             let before = est.estimate_s();
             est.observe(sample * rotations, 1.0, 4.0);
             let Some(p) = before else {
-                kept = est.samples[..est.len].to_vec();
+                kept = est.oldest_first().collect();
                 continue;
             };
             let k = (sample * rotations / p).round();
