@@ -469,6 +469,23 @@ pub fn fleet_scenario(copies: usize, duration_s: f64) -> Result<Scenario> {
     Ok(sc)
 }
 
+/// A writer that keeps only the count of the bytes written to it.
+#[derive(Debug, Default)]
+struct CountingSink {
+    bytes: u64,
+}
+
+impl Write for CountingSink {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.bytes += buf.len() as u64;
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
 pub fn bench_locate(args: &LocateBenchArgs) -> Result<()> {
     let sc = fleet_scenario(args.fleet_copies, args.duration_s)?;
     let out = sc.run();
@@ -483,17 +500,23 @@ pub fn bench_locate(args: &LocateBenchArgs) -> Result<()> {
     }
     let method = args.method.unwrap_or(sc.config.solver.method);
     let mut pipeline = Pipeline::new(sc.config.clone(), method);
-    let mut output = Vec::with_capacity(input.len() * 5);
+    // The fixes go through the same 64 KiB buffer as `locate`'s file output,
+    // into a sink that counts them: an in-memory Vec of the whole output (85 MB
+    // for the default stream) would time the page faults of growing it.
+    let mut output = BufWriter::with_capacity(1 << 16, CountingSink::default());
     let started = std::time::Instant::now();
     let summary = locate_stream(&mut pipeline, &mut input.as_slice(), &mut output, true)?;
     let elapsed = started.elapsed().as_secs_f64();
+    let output = output
+        .into_inner()
+        .map_err(io::IntoInnerError::into_error)?;
     println!(
         "locate ({}): {} hits from {} vessels -> {} fixes, {} output bytes in {:.3} s: {:.0} hits/s, {:.0} fixes/s",
         method.as_str(),
         summary.hits,
         sc.vessels.len(),
         summary.fixes,
-        output.len(),
+        output.bytes,
         elapsed,
         summary.hits as f64 / elapsed,
         summary.fixes as f64 / elapsed

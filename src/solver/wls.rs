@@ -52,11 +52,14 @@ const MAX_RESTARTS: usize = 3;
 const POSITION_TOLERANCE_M: f64 = 1e-8;
 /// A proposed step that would lower the cost (a chi-square) by less than this is
 /// taken without another pass and ends the iteration: it moves the estimate by
-/// at most three hundredths of its standard deviation (the decrease is the
-/// step's squared length in standard deviations), and what remains after it is
-/// of the order of its square. (At 1e-4, half the fits paid a pass for a step of
-/// a hundredth of a sigma.)
-const COST_TOLERANCE: f64 = 1e-3;
+/// at most a third of its standard deviation (the decrease is the step's
+/// squared length in standard deviations), and what remains after it is of the
+/// order of the step times the model's curvature over it. Over the first 30,000
+/// hits of `bench locate`'s stream, 0.1 against 1e-3 moved 99.9 % of the fixes
+/// by under 0.01 of their drms and saved 14 % of the fits' passes; at 1.0 the
+/// Rhine's moving RMS rose 4 % (`bench accuracy`). (At 1e-4, half the fits paid
+/// a pass for a step of a hundredth of a sigma.)
+const COST_TOLERANCE: f64 = 0.1;
 /// Relative distance from the window's period estimate within which the previous
 /// fix's period starts the fit.
 const HINT_PERIOD_TOLERANCE: f64 = 0.03;
