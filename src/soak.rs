@@ -14,8 +14,11 @@
 //! memory settles once that many seconds of rounds overlap. A fix's latency
 //! is its arrival on the WebSocket minus the time stamp of the hit that completed
 //! its window (`last_hit_t_ns`), which is when that hit was due to be sent: so
-//! it includes any lateness of the sender.
+//! it includes any lateness of the sender. The sender also logs when it really
+//! sent each hit ([`SendLog`]), and the table gives the latency from that
+//! instant too: the daemon's share, without the harness's own scheduling.
 
+use std::collections::{HashMap, VecDeque};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -161,6 +164,23 @@ fn longest_step(buckets: &[(String, f64)], total: f64) -> String {
     }
 }
 
+/// The bound of the first bucket holding the share `q` of the observations a
+/// histogram gained between two scrapes (cumulative `le` buckets, in order);
+/// NaN when it gained none.
+fn bucket_quantile(before: &[(String, f64)], now: &[(String, f64)], q: f64) -> f64 {
+    let gained = |le: &str, n: f64| n - before.iter().find(|(b, _)| b == le).map_or(0.0, |b| b.1);
+    let Some(total) = now.last().map(|(le, n)| gained(le, *n)) else {
+        return f64::NAN;
+    };
+    if total <= 0.0 {
+        return f64::NAN;
+    }
+    now.iter()
+        .find(|(le, n)| gained(le, *n) >= q * total)
+        .and_then(|(le, _)| le.parse().ok())
+        .unwrap_or(f64::NAN)
+}
+
 /// Every series of `name` summed by the value of its label `label`, in the
 /// exposition's order (series without the label are left out).
 fn sum_by_label(text: &str, name: &str, label: &str) -> Vec<(String, f64)> {
@@ -205,6 +225,47 @@ fn rss_mib(pid: u32) -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
+/// Hits the [`SendLog`] remembers, the oldest forgotten first: 20 s of traffic
+/// at 20,000 hits/s, far longer than any fix takes.
+const SEND_LOG_HITS: usize = 400_000;
+
+/// When the sender really sent each recent hit, against when it was due,
+/// keyed by the hit's time stamp (its due instant), which the fix it completes
+/// carries back as `last_hit_t_ns`. Bounded: the oldest entries go first.
+#[derive(Debug, Default)]
+struct SendLog {
+    late_ns: HashMap<i64, i64>,
+    order: VecDeque<i64>,
+    /// Lateness of the hits sent since the last [`SendLog::take_interval`], ms.
+    interval_ms: Vec<f64>,
+}
+
+impl SendLog {
+    /// The hit stamped `due_ns` left the sender at `sent_ns` (both wall clock).
+    fn sent(&mut self, due_ns: i64, sent_ns: i64) {
+        if self.order.len() == SEND_LOG_HITS {
+            if let Some(old) = self.order.pop_front() {
+                self.late_ns.remove(&old);
+            }
+        }
+        self.late_ns.insert(due_ns, sent_ns - due_ns);
+        self.order.push_back(due_ns);
+        self.interval_ms.push((sent_ns - due_ns) as f64 / 1e6);
+    }
+
+    /// How late the hit stamped `due_ns` was sent, if it is remembered.
+    fn lateness_ns(&self, due_ns: i64) -> Option<i64> {
+        self.late_ns.get(&due_ns).copied()
+    }
+
+    /// The lateness of the hits sent since the last call, ms, sorted.
+    fn take_interval(&mut self) -> Vec<f64> {
+        let mut v = std::mem::take(&mut self.interval_ms);
+        v.sort_by(f64::total_cmp);
+        v
+    }
+}
+
 /// One reported interval.
 #[derive(Debug, Clone)]
 struct Row {
@@ -218,13 +279,20 @@ struct Row {
     p50_ms: f64,
     p99_ms: f64,
     max_ms: f64,
+    /// The p99 of the latency from the instant the hit was really sent.
+    p99_from_send_ms: f64,
+    /// The p99 of how late the sender sent its hits.
+    send_late_p99_ms: f64,
+    /// The daemon's own p99, from receiving the hit to publishing its fix: the
+    /// bound of its histogram bucket (`beamfix_hit_to_publish_seconds`).
+    daemon_p99_ms: f64,
     rss_mib: f64,
     /// The hypervisor's share of the machine's CPU time over the interval.
     steal_pct: f64,
 }
 
 impl Row {
-    const HEADER: [&'static str; 12] = [
+    const HEADER: [&'static str; 15] = [
         "t_s",
         "offered",
         "processed",
@@ -235,6 +303,9 @@ impl Row {
         "p50_ms",
         "p99_ms",
         "max_ms",
+        "p99_from_send_ms",
+        "send_late_p99_ms",
+        "daemon_p99_le_ms",
         "rss_mib",
         "steal_pct",
     ];
@@ -251,6 +322,9 @@ impl Row {
             format!("{:.2}", self.p50_ms),
             format!("{:.2}", self.p99_ms),
             format!("{:.1}", self.max_ms),
+            format!("{:.2}", self.p99_from_send_ms),
+            format!("{:.2}", self.send_late_p99_ms),
+            format!("{:.2}", self.daemon_p99_ms),
             format!("{:.1}", self.rss_mib),
             format!("{:.1}", self.steal_pct),
         ]
@@ -321,11 +395,13 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     let kernel_before = kernel_udp_drops(udp_port).unwrap_or(0);
 
     let sent = Arc::new(AtomicU64::new(0));
+    let send_log: Arc<Mutex<SendLog>> = Arc::default();
     let stop = Arc::new(AtomicBool::new(false));
     let start_ns = wall_clock_ns() + 1_000_000_000;
     let end_ns = start_ns + (args.duration_s * 1e9) as i64;
     let sender = {
         let (sent, stop, target) = (sent.clone(), stop.clone(), daemon.udp);
+        let send_log = send_log.clone();
         std::thread::spawn(move || -> Result<()> {
             let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
             let mut line = Vec::with_capacity(128);
@@ -352,8 +428,12 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                     line.clear();
                     signer.encode(&hit, &net, &mut line)?;
                     line.push(b'\n');
+                    let sent_ns = wall_clock_ns();
                     socket.send_to(&line, target)?;
                     sent.fetch_add(1, Ordering::Relaxed);
+                    if let Ok(mut log) = send_log.lock() {
+                        log.sent(due, sent_ns);
+                    }
                 }
                 round += 1;
             }
@@ -362,9 +442,11 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     };
 
     let rt = crate::cli::runtime()?;
-    let latencies: Arc<Mutex<Vec<f64>>> = Arc::default();
+    // Per fix, the latency from the hit's due instant and from its real send.
+    let latencies: Arc<Mutex<Vec<(f64, f64)>>> = Arc::default();
     let client = {
         let latencies = latencies.clone();
+        let send_log = send_log.clone();
         let url = format!("ws://{}/api/v1/stream", daemon.http);
         rt.spawn(async move {
             use futures_util::StreamExt;
@@ -393,9 +475,15 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                 };
                 match (p.kind, p.last_hit_t_ns) {
                     ("fix", Some(t)) => {
+                        let late_ns = send_log
+                            .lock()
+                            .ok()
+                            .and_then(|log| log.lateness_ns(t))
+                            .unwrap_or(0);
                         let ms = (at - t) as f64 / 1e6;
+                        let from_send_ms = (at - t - late_ns) as f64 / 1e6;
                         if let Ok(mut l) = latencies.lock() {
-                            l.push(ms);
+                            l.push((ms, from_send_ms));
                         }
                     }
                     ("missed", _) => missed += p.count.unwrap_or(0),
@@ -433,11 +521,14 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     };
     let mut rows: Vec<Row> = Vec::new();
     let mut all_latencies: Vec<f64> = Vec::new();
+    let mut all_from_send: Vec<f64> = Vec::new();
+    let mut all_send_late: Vec<f64> = Vec::new();
     let started = Instant::now();
     let interval = Duration::from_secs_f64(args.interval_s);
     let mut next = started + interval;
     let mut finished_at = None;
     let mut last_text = String::new();
+    let mut publish_before: Vec<(String, f64)> = Vec::new();
     let run_cpu = crate::loadtest::CpuTimes::read();
     let mut interval_cpu = run_cpu;
     loop {
@@ -456,8 +547,15 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
             .zip(cpu)
             .map_or(f64::NAN, |(a, b)| b.since(a).steal_pct);
         interval_cpu = cpu;
-        let mut lat = std::mem::take(&mut *latencies.lock().map_err(|_| anyhow::anyhow!("lock"))?);
+        let pairs = std::mem::take(&mut *latencies.lock().map_err(|_| anyhow::anyhow!("lock"))?);
+        let (mut lat, mut from_send): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
         lat.sort_by(f64::total_cmp);
+        from_send.sort_by(f64::total_cmp);
+        let send_late = send_log
+            .lock()
+            .map_err(|_| anyhow::anyhow!("lock"))?
+            .take_interval();
+        let publish_now = sum_by_label(&text, "beamfix_hit_to_publish_seconds_bucket", "le");
         let row = Row {
             t_s: started.elapsed().as_secs_f64(),
             offered: sent.load(Ordering::Relaxed),
@@ -471,6 +569,9 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
             p50_ms: quantile(&lat, 0.5),
             p99_ms: quantile(&lat, 0.99),
             max_ms: lat.last().copied().unwrap_or(f64::NAN),
+            p99_from_send_ms: quantile(&from_send, 0.99),
+            send_late_p99_ms: quantile(&send_late, 0.99),
+            daemon_p99_ms: bucket_quantile(&publish_before, &publish_now, 0.99) * 1e3,
             rss_mib: rss_mib(pid),
             steal_pct,
         };
@@ -479,9 +580,12 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
             writeln!(f, "{}", row.cells().join(","))?;
         }
         all_latencies.extend(lat);
+        all_from_send.extend(from_send);
+        all_send_late.extend(send_late);
         rows.push(row);
         if !text.is_empty() {
             last_text = text;
+            publish_before = publish_now;
         }
         // One more interval after the sender stops, for the queues to drain.
         if finished_at.is_some_and(|t| t.elapsed() >= interval.min(Duration::from_secs(5))) {
@@ -504,6 +608,8 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
 
     let last = rows.last().context("no interval")?;
     all_latencies.sort_by(f64::total_cmp);
+    all_from_send.sort_by(f64::total_cmp);
+    all_send_late.sort_by(f64::total_cmp);
     let rss: Vec<f64> = rows.iter().map(|r| r.rss_mib).collect();
     let warm = rows.get(1).map_or(f64::NAN, |r| r.rss_mib);
     println!();
@@ -529,6 +635,17 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         quantile(&all_latencies, 0.99),
         quantile(&all_latencies, 0.999),
         all_latencies.last().copied().unwrap_or(f64::NAN)
+    );
+    println!(
+        "the same from the instant each hit was really sent (ms): p50 {:.3}  p99 {:.3}  p99.9 {:.3}  max {:.1}; \
+         the sender was late by p50 {:.3}  p99 {:.3}  max {:.1} ms",
+        quantile(&all_from_send, 0.5),
+        quantile(&all_from_send, 0.99),
+        quantile(&all_from_send, 0.999),
+        all_from_send.last().copied().unwrap_or(f64::NAN),
+        quantile(&all_send_late, 0.5),
+        quantile(&all_send_late, 0.99),
+        all_send_late.last().copied().unwrap_or(f64::NAN)
     );
     println!(
         "daemon RSS: {:.1} MiB after the first interval, {:.1} MiB at the second, {:.1} MiB at the end, \
@@ -561,6 +678,45 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_send_log_gives_a_hit_its_lateness_and_forgets_the_oldest_first() {
+        let mut log = SendLog::default();
+        log.sent(1_000, 1_250);
+        log.sent(2_000, 1_900);
+        assert_eq!(log.lateness_ns(1_000), Some(250));
+        assert_eq!(log.lateness_ns(2_000), Some(-100));
+        assert_eq!(log.lateness_ns(3_000), None);
+        assert_eq!(log.take_interval(), vec![-0.0001, 0.00025]);
+        assert!(log.take_interval().is_empty());
+        for i in 0..SEND_LOG_HITS {
+            log.sent(10_000 + i as i64, 10_000 + i as i64);
+        }
+        assert_eq!(log.lateness_ns(1_000), None, "the oldest is forgotten");
+        assert_eq!(log.lateness_ns(2_000), None);
+        assert_eq!(log.lateness_ns(10_000), Some(0));
+        assert_eq!(log.late_ns.len(), SEND_LOG_HITS);
+    }
+
+    #[test]
+    fn a_bucket_quantile_reads_what_the_histogram_gained_between_scrapes() {
+        let buckets = |counts: [f64; 3]| {
+            vec![
+                ("0.001".to_owned(), counts[0]),
+                ("0.002".to_owned(), counts[1]),
+                ("+Inf".to_owned(), counts[2]),
+            ]
+        };
+        // 100 before, all fast; then 100 more, 10 of them slow.
+        let before = buckets([100.0, 100.0, 100.0]);
+        let now = buckets([190.0, 200.0, 200.0]);
+        assert_eq!(bucket_quantile(&before, &now, 0.5), 0.001);
+        assert_eq!(bucket_quantile(&before, &now, 0.99), 0.002);
+        assert_eq!(bucket_quantile(&[], &now, 0.99), 0.002);
+        assert!(bucket_quantile(&now, &now, 0.99).is_nan());
+        let slow = buckets([0.0, 0.0, 5.0]);
+        assert_eq!(bucket_quantile(&[], &slow, 0.99), f64::INFINITY);
+    }
 
     #[test]
     fn series_are_summed_by_the_value_of_one_label() {
