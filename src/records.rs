@@ -13,14 +13,14 @@ use crate::pipeline::{Fix, NoFix};
 use crate::sim::Truth;
 use crate::solver::geometry::bearing;
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct EllipseRecord {
     pub semi_major_m: f64,
     pub semi_minor_m: f64,
     pub orientation_deg: f64,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct ExcludedRecord<'a> {
     pub sensor: &'a str,
     pub t_ns: i64,
@@ -34,7 +34,7 @@ pub struct ExcludedRecord<'a> {
 pub const EXCLUDED_BY_SENSOR_HEALTH: &str = "sensor_excluded";
 
 /// A `fix` line.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct FixRecord<'a> {
     #[serde(rename = "type")]
     pub kind: &'static str,
@@ -149,6 +149,22 @@ impl FixRecord<'_> {
     /// writes one per hit and the generic path spends most of its time escaping
     /// the constant field names.
     pub fn write_line(&self, out: &mut Vec<u8>) {
+        self.write_fields(out);
+        out.extend_from_slice(b"}\n");
+    }
+
+    /// Appends the stream's `fix` message (`publish::dto::StreamFixRecord`):
+    /// the record with `last_hit_t_ns`, the time of the hit that completed the
+    /// window, and no newline. The same bytes as `serde_json` gives (tested).
+    pub fn write_stream_message(&self, last_hit_t_ns: i64, out: &mut Vec<u8>) {
+        self.write_fields(out);
+        out.extend_from_slice(br#","last_hit_t_ns":"#);
+        push_int(out, last_hit_t_ns);
+        out.push(b'}');
+    }
+
+    /// The record's object without its closing brace.
+    fn write_fields(&self, out: &mut Vec<u8>) {
         out.extend_from_slice(br#"{"type":""#);
         push_str_contents(out, self.kind);
         out.extend_from_slice(br#"","emitter":""#);
@@ -234,7 +250,6 @@ impl FixRecord<'_> {
             }
             out.push(b']');
         }
-        out.extend_from_slice(b"}\n");
     }
 }
 
@@ -496,6 +511,19 @@ mod tests {
             String::from_utf8_lossy(&generic)
         );
         assert_eq!(manual, generic);
+        // The stream's message is the same record with `last_hit_t_ns`.
+        for last_hit_t_ns in [i64::MIN, -1, 0, 1_696_328_102_123_456_789, i64::MAX] {
+            let mut message = Vec::new();
+            rec.write_stream_message(last_hit_t_ns, &mut message);
+            let stream = crate::publish::dto::StreamFixRecord {
+                fix: rec.clone(),
+                last_hit_t_ns: Some(last_hit_t_ns),
+            };
+            assert_eq!(
+                String::from_utf8_lossy(&message),
+                serde_json::to_string(&stream).expect("serialises")
+            );
+        }
     }
 
     #[test]

@@ -166,11 +166,14 @@ impl Views {
     /// The stream's `fix` message.
     #[must_use]
     pub fn fix_message(&self, fix: &Fix, last_hit_t_ns: i64) -> String {
-        let record = StreamFixRecord {
-            fix: FixRecord::new(fix, &self.config.network),
-            last_hit_t_ns: Some(last_hit_t_ns),
-        };
-        to_json(&record)
+        // Written field by field, as `locate` writes its lines: one per fix
+        // goes to every client. The bytes are `StreamFixRecord`'s (tested).
+        let mut out = Vec::with_capacity(640);
+        FixRecord::new(fix, &self.config.network).write_stream_message(last_hit_t_ns, &mut out);
+        String::from_utf8(out).unwrap_or_else(|e| {
+            // Only valid UTF-8 goes in (strings and ASCII numbers); never taken.
+            String::from_utf8_lossy(e.as_bytes()).into_owned()
+        })
     }
 
     /// The stream's `nofix` message.
