@@ -65,11 +65,6 @@ impl<K: Ord + Clone + Hash + Eq> Deadlines<K> {
         }
     }
 
-    /// Room for `additional` more queued instants without reallocating.
-    pub fn reserve(&mut self, additional: usize) {
-        self.heap.reserve(additional);
-    }
-
     /// Queued instants, stale ones included.
     #[must_use]
     pub fn len(&self) -> usize {

@@ -238,22 +238,12 @@ impl Engine {
     pub fn new(config: Arc<Config>) -> Self {
         let offline_after_ns =
             i64::try_from(config.server.sensor_offline_after.as_nanos()).unwrap_or(i64::MAX);
-        // Room for the cap of emitters from the start, so that the daemon's
-        // memory does not step up when a map doubles under the fleet's churn
-        // (`Pipeline::reserve_emitters`).
-        let emitters = config.limits.max_emitters;
-        let mut pipeline = Pipeline::new(Config::clone(&config), config.solver.method);
-        pipeline.reserve_emitters(emitters);
-        let mut tracker = Tracker::new(config.tracking.clone());
-        tracker.reserve_tracks(emitters);
-        let mut deadlines = Deadlines::default();
-        deadlines.reserve(emitters);
         Self {
-            pipeline,
-            tracker,
+            pipeline: Pipeline::new(Config::clone(&config), config.solver.method),
+            tracker: Tracker::new(config.tracking.clone()),
             sensors: SensorStatus::new(config.network.len(), offline_after_ns),
-            vessels: HashMap::with_capacity(emitters),
-            deadlines,
+            vessels: HashMap::new(),
+            deadlines: Deadlines::default(),
             dirty: Vec::new(),
             removed: Vec::new(),
             maps: SnapshotMaps::default(),

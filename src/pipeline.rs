@@ -210,19 +210,6 @@ impl Pipeline {
         }
     }
 
-    /// Makes room for `emitters` emitters' state up front: the grouper's and
-    /// the per-emitter memory's maps and expiry queues. A daemon reserves its
-    /// cap (`limits.max_emitters`), so that its memory does not step up later
-    /// when a map doubles: as emitters come and go, removals leave tombstones,
-    /// and a map sized for the live ones alone doubles once under that churn
-    /// (`examples/map_churn.rs`). One reserved for at least twice the live
-    /// emitters rehashes in place instead.
-    pub fn reserve_emitters(&mut self, emitters: usize) {
-        self.grouper.reserve_emitters(emitters);
-        self.memory.reserve(emitters);
-        self.memory_deadlines.reserve(emitters);
-    }
-
     #[must_use]
     pub fn config(&self) -> &Config {
         &self.config

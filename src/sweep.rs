@@ -293,14 +293,6 @@ impl Grouper {
         }
     }
 
-    /// Makes room for `emitters` emitters' states up front (see
-    /// [`Pipeline::reserve_emitters`](crate::pipeline::Pipeline::reserve_emitters)).
-    pub fn reserve_emitters(&mut self, emitters: usize) {
-        self.emitters.reserve(emitters);
-        // Stale instants may make up half the queue before it is compacted.
-        self.deadlines.reserve(2 * emitters);
-    }
-
     /// The same grouper with a cap on emitters and a per-emitter hit budget.
     #[must_use]
     pub fn with_limits(mut self, limits: EmitterLimits) -> Self {

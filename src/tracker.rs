@@ -312,14 +312,6 @@ impl Tracker {
         }
     }
 
-    /// Makes room for `tracks` tracks up front
-    /// ([`Pipeline::reserve_emitters`](crate::pipeline::Pipeline::reserve_emitters)
-    /// says why).
-    pub fn reserve_tracks(&mut self, tracks: usize) {
-        self.tracks.reserve(tracks);
-        self.deadlines.reserve(tracks);
-    }
-
     #[must_use]
     pub fn config(&self) -> &TrackingConfig {
         &self.config
