@@ -1809,4 +1809,56 @@ mod tests {
             other => panic!("expected an abandoned fit, got {:?}", other.map(|a| a.fit)),
         }
     }
+
+    #[test]
+    fn a_turn_fit_abandoned_for_the_straight_line_holds_the_known_period() {
+        // A vessel on a straight leg at 5 m/s. Its previous fix carries a beam
+        // period 0.5 ms off the known one, as a turn fit's would (close enough
+        // for its start to be clean, so that no trio replaces it), and the antenna
+        // rate given would put it in a 20 deg/s turn: the turn fit (the first
+        // model, with the antenna rate known and the vessel under way) heads
+        // past any vessel's rate of turn and is abandoned. The straight-line
+        // fit that follows holds the known period, not the hint's.
+        let track = Track::through(
+            &[Vector2::new(0.0, -400.0), Vector2::new(0.0, 400.0)],
+            5.0,
+            0.05,
+            false,
+        )
+        .expect("a straight leg");
+        let (config, obs, fix) = evaluate::steady_window(track);
+        let period_s = fix.solution.period_s;
+        let velocity = fix.solution.velocity.map_or(Vector2::zeros(), |(v, _)| v);
+        assert!(velocity.norm() > HINT_MOVING_MPS, "under way: {velocity}");
+        let window = Window {
+            obs: &obs,
+            sweep_start: obs.len() - config.network.len(),
+            period_s,
+            period_known: true,
+            hint: Some(Hint {
+                position_m: fix.solution.position_m,
+                velocity_mps: velocity,
+                turn_rate_rad_s: 0.0,
+                period_s: Some(period_s + 5e-4),
+            }),
+            antenna_rate: Some(RatePrior {
+                rate_rad_s: TAU / period_s - 0.35,
+                sigma_rad_s: 1e-4,
+            }),
+            want_antenna_sample: false,
+        };
+        assert_eq!(
+            choose_first_model(&window, &config.solver).motion,
+            FitMotion::ConstantTurn
+        );
+        let solution = solve(&window, &config.solver).expect("the straight-line fit");
+        assert_eq!(solution.motion, FitMotion::ConstantVelocity);
+        assert_eq!(solution.period_s, period_s);
+        assert!(
+            (solution.position_m - fix.solution.position_m).norm() < 0.05,
+            "{} against {}",
+            solution.position_m,
+            fix.solution.position_m
+        );
+    }
 }
