@@ -28,8 +28,9 @@ use crate::sim::SPEED_OF_LIGHT_MPS;
 
 /// Parameter count of the most general model.
 const NP: usize = 7;
-type Vec6 = SVector<f64, NP>;
-type Mat6 = SMatrix<f64, NP, NP>;
+/// The parameters (indexed by `IX` to `IR`), and a matrix over them.
+type ParamVec = SVector<f64, NP>;
+type ParamMat = SMatrix<f64, NP, NP>;
 
 const IX: usize = 0;
 const IY: usize = 1;
@@ -134,9 +135,9 @@ impl Model {
 /// The result of one converged fit.
 #[derive(Debug, Clone)]
 struct Fit {
-    theta: Vec6,
+    theta: ParamVec,
     /// Inverse of the normal matrix (inactive parameters have zero variance).
-    cov: Mat6,
+    cov: ParamMat,
     chi2: f64,
     iterations: u32,
     /// Rao's score statistic for the parameters of the `score_for` model.
@@ -149,7 +150,7 @@ struct Fit {
 /// turn clockwise, `r` is the rate of turn, clockwise positive); the hit is logged
 /// one propagation delay after the beam points at the sensor.
 #[inline]
-fn residual_and_gradient(o: &Observation, theta: &Vec6) -> (f64, [f64; NP]) {
+fn residual_and_gradient(o: &Observation, theta: &ParamVec) -> (f64, [f64; NP]) {
     let t = o.t_s;
     let (p, tn, r) = (theta[IP], theta[ITN], theta[IR]);
     let (vx, vy) = (theta[IVX], theta[IVY]);
@@ -207,9 +208,9 @@ fn wrap_near_zero(x: f64, period: f64) -> f64 {
 fn evaluate(
     obs: &[Observation],
     excluded: &[usize],
-    theta: &Vec6,
+    theta: &ParamVec,
     model: Model,
-) -> (f64, Mat6, Vec6) {
+) -> (f64, ParamMat, ParamVec) {
     evaluate_with(obs, excluded, theta, model, model.active())
 }
 
@@ -218,10 +219,10 @@ fn evaluate(
 fn evaluate_with(
     obs: &[Observation],
     excluded: &[usize],
-    theta: &Vec6,
+    theta: &ParamVec,
     model: Model,
     active: [bool; NP],
-) -> (f64, Mat6, Vec6) {
+) -> (f64, ParamMat, ParamVec) {
     let mut acc = Accumulator::new(active);
     for (i, o) in obs.iter().enumerate() {
         if !excluded.is_empty() && excluded.contains(&i) {
@@ -284,11 +285,11 @@ impl Accumulator {
 
     /// Adds the rate prior's pseudo-observation and returns (cost, normal
     /// matrix, right-hand side), inactive parameters as identity rows.
-    fn finish(self, theta: &Vec6, model: Model) -> (f64, Mat6, Vec6) {
+    fn finish(self, theta: &ParamVec, model: Model) -> (f64, ParamMat, ParamVec) {
         let active = self.active;
         let mut cost = self.cost;
-        let mut n = Mat6::zeros();
-        let mut rhs = Vec6::zeros();
+        let mut n = ParamMat::zeros();
+        let mut rhs = ParamVec::zeros();
         for a in 0..NP {
             rhs[a] = self.rhs[a];
             for b in a..NP {
@@ -338,13 +339,13 @@ struct PassHit {
 struct PhasedPass {
     hits: Vec<PassHit>,
     /// The start with its best `t_N`.
-    theta: Vec6,
+    theta: ParamVec,
     cost: f64,
 }
 
 impl PhasedPass {
     /// The pass at `theta`, in `buffer`'s storage when given one.
-    fn new(obs: &[Observation], theta: &Vec6, buffer: Option<Self>) -> Self {
+    fn new(obs: &[Observation], theta: &ParamVec, buffer: Option<Self>) -> Self {
         let mut hits = buffer.map_or_else(|| Vec::with_capacity(obs.len()), |b| b.hits);
         hits.clear();
         let mut th = *theta;
@@ -370,7 +371,7 @@ impl PhasedPass {
     /// The normal equations at `self.theta` for `model`, accumulated for
     /// `active`: a phase shift changes each residual by it (re-wrapped) and the
     /// period's gradient by the whole rotations the wrap moved.
-    fn normal(&self, model: Model, active: [bool; NP]) -> (f64, Mat6, Vec6) {
+    fn normal(&self, model: Model, active: [bool; NP]) -> (f64, ParamMat, ParamVec) {
         let (tn, p) = (self.theta[ITN], self.theta[IP]);
         let mut acc = Accumulator::new(active);
         for h in &self.hits {
@@ -387,7 +388,7 @@ impl PhasedPass {
 /// The beam-north instant that best fits the rest of `theta` (the mean of the
 /// residuals at `t_N = 0`, taken modulo the period, centred on zero) and the cost
 /// there, from one pass over the hits.
-fn phase_and_cost(obs: &[Observation], theta: &Vec6) -> (f64, f64) {
+fn phase_and_cost(obs: &[Observation], theta: &ParamVec) -> (f64, f64) {
     let mut th = *theta;
     th[ITN] = 0.0;
     let hits: Vec<(f64, f64)> = obs
@@ -425,13 +426,13 @@ fn best_phase(hits: impl Iterator<Item = (f64, f64)> + Clone, p: f64) -> (f64, f
 }
 
 /// The beam-north instant that best fits the rest of `theta`.
-fn phase_for(obs: &[Observation], theta: &Vec6) -> f64 {
+fn phase_for(obs: &[Observation], theta: &ParamVec) -> f64 {
     phase_and_cost(obs, theta).0
 }
 
 /// The normal equations of `model` cut out of a superset's: rows and columns of
 /// the parameters the model holds fixed become the identity.
-fn restrict(normal: &Mat6, rhs: &Vec6, active: [bool; NP]) -> (Mat6, Vec6) {
+fn restrict(normal: &ParamMat, rhs: &ParamVec, active: [bool; NP]) -> (ParamMat, ParamVec) {
     let mut n = *normal;
     let mut r = *rhs;
     for a in 0..NP {
@@ -453,7 +454,7 @@ fn restrict(normal: &Mat6, rhs: &Vec6, active: [bool; NP]) -> (Mat6, Vec6) {
 fn fit(
     obs: &[Observation],
     excluded: &[usize],
-    mut theta: Vec6,
+    mut theta: ParamVec,
     model: Model,
     score_for: Option<Model>,
     start: Option<&PhasedPass>,
@@ -576,7 +577,7 @@ fn fit(
 /// arithmetic of solving against the identity's columns, which nalgebra's
 /// `Cholesky::inverse` does.
 #[allow(clippy::needless_range_loop)] // index loops over the triangle
-fn spd_inverse(chol: &Cholesky<f64, nalgebra::Const<NP>>) -> Mat6 {
+fn spd_inverse(chol: &Cholesky<f64, nalgebra::Const<NP>>) -> ParamMat {
     let l = chol.l_dirty();
     // `m = L^-1`, lower triangular, by forward substitution column by column.
     let mut m = [[0.0; NP]; NP];
@@ -591,7 +592,7 @@ fn spd_inverse(chol: &Cholesky<f64, nalgebra::Const<NP>>) -> Mat6 {
             m[i][j] = -s * inv_diag[i];
         }
     }
-    let mut inv = Mat6::zeros();
+    let mut inv = ParamMat::zeros();
     for a in 0..NP {
         for b in 0..=a {
             let mut s = 0.0;
@@ -608,7 +609,7 @@ fn spd_inverse(chol: &Cholesky<f64, nalgebra::Const<NP>>) -> Mat6 {
 /// `theta` with the motion the model does not estimate set to none: a fit holds
 /// inactive parameters at their start values, so a static fit must not start
 /// with a velocity.
-fn without_inactive_motion(mut theta: Vec6, model: Model) -> Vec6 {
+fn without_inactive_motion(mut theta: ParamVec, model: Model) -> ParamVec {
     let active = model.active();
     for i in [IVX, IVY, IR] {
         if !active[i] {
@@ -622,15 +623,15 @@ fn without_inactive_motion(mut theta: Vec6, model: Model) -> Vec6 {
 /// whatever period the start carries (a start from the hint carries the last
 /// fit's beam period, which a turn changes). Every fit's start passes through
 /// here ([`fit_with_integrity`]).
-fn start_for(mut theta: Vec6, model: Model, period_s: f64) -> Vec6 {
+fn start_for(mut theta: ParamVec, model: Model, period_s: f64) -> ParamVec {
     if !model.active()[IP] {
         theta[IP] = period_s;
     }
     theta
 }
 
-fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) -> Vec6 {
-    Vec6::from([
+fn start_theta(position: Vector2<f64>, velocity: Vector2<f64>, period_s: f64) -> ParamVec {
+    ParamVec::from([
         position.x, position.y, velocity.x, velocity.y, 0.0, period_s, 0.0,
     ])
 }
@@ -729,7 +730,7 @@ fn initial(window: &Window<'_>, period_s: f64, model: Model) -> Option<Start> {
 /// the cost of the whole window, at the pass's phase, so that the fit screens;
 /// `fit` then does not reuse the pass, whose phase differs.)
 struct Start {
-    theta: Vec6,
+    theta: ParamVec,
     cost: f64,
     pass: Option<PhasedPass>,
     /// Whether it is the previous fix's (rather than a closed-form trio's).
@@ -738,7 +739,12 @@ struct Start {
 
 impl Start {
     /// The start at `theta`, in `buffer`'s storage when given one.
-    fn at(obs: &[Observation], theta: Vec6, from_hint: bool, buffer: Option<PhasedPass>) -> Self {
+    fn at(
+        obs: &[Observation],
+        theta: ParamVec,
+        from_hint: bool,
+        buffer: Option<PhasedPass>,
+    ) -> Self {
         let pass = PhasedPass::new(obs, &theta, buffer);
         Self {
             theta: pass.theta,
@@ -793,7 +799,7 @@ impl Start {
 /// closed-form fixes of every trio of the newest rotation, best start cost first,
 /// at most `MAX_RESTARTS` of them. A trio without a bad hit starts close to the
 /// answer and has the lowest cost.
-fn restart_candidates(window: &Window<'_>, period_s: f64) -> Vec<Vec6> {
+fn restart_candidates(window: &Window<'_>, period_s: f64) -> Vec<ParamVec> {
     let sweep = window.sweep();
     let n = sweep.len();
     let mut scored = Vec::new();
@@ -833,7 +839,7 @@ fn worst_hit(obs: &[Observation], excluded: &[usize], fit: &Fit, model: Model) -
                 g[a] = 0.0;
             }
         }
-        let g = Vec6::from(g);
+        let g = ParamVec::from(g);
         let w = 1.0 / (o.sigma_s * o.sigma_s);
         let leverage = (w * (g.transpose() * fit.cov * g)[(0, 0)]).clamp(0.0, 0.999_999);
         let score = w * r * r / (1.0 - leverage);
@@ -870,7 +876,7 @@ fn kept_sensors(obs: &[Observation], excluded: &[usize]) -> usize {
 /// screen then fails and the caller tries another start.
 fn screen_gross_outliers(
     obs: &[Observation],
-    theta0: &Vec6,
+    theta0: &ParamVec,
     model: Model,
     excluded: &mut Vec<usize>,
 ) -> Result<(), SolveError> {
@@ -918,7 +924,7 @@ fn screen_may_exclude(obs: &[Observation], excluded: &[usize], gross: usize, mod
 /// rate of turn, say), and the window is reported, not patched.
 fn fit_with_integrity(
     window: &Window<'_>,
-    theta0: Vec6,
+    theta0: ParamVec,
     model: Model,
     cfg: &SolverConfig,
     excluded: &mut Vec<usize>,
@@ -1166,7 +1172,7 @@ fn good_start_cost(obs: &[Observation]) -> f64 {
     GOOD_START_CHI2_PER_HIT * obs.len() as f64
 }
 
-fn position_of(theta: &Vec6) -> Vector2<f64> {
+fn position_of(theta: &ParamVec) -> Vector2<f64> {
     Vector2::new(theta[IX], theta[IY])
 }
 
@@ -1182,7 +1188,7 @@ impl Attempt {
     /// Fits `model` from `theta`, keeping `excluded` as the starting exclusions.
     fn run(
         window: &Window<'_>,
-        theta: Vec6,
+        theta: ParamVec,
         model: Model,
         cfg: &SolverConfig,
         excluded: Vec<usize>,
@@ -1194,7 +1200,7 @@ impl Attempt {
     /// [`Attempt::run`] reusing the start's pass over the hits.
     fn run_from(
         window: &Window<'_>,
-        theta: Vec6,
+        theta: ParamVec,
         model: Model,
         cfg: &SolverConfig,
         mut excluded: Vec<usize>,
@@ -1213,7 +1219,7 @@ impl Attempt {
     fn refit(
         &self,
         window: &Window<'_>,
-        theta: Vec6,
+        theta: ParamVec,
         model: Model,
         cfg: &SolverConfig,
     ) -> Option<Self> {
@@ -1457,7 +1463,7 @@ fn refine_motion(
 /// the answer to give; otherwise the fit's own error stands.
 fn explain_failure(
     window: &Window<'_>,
-    theta0: &Vec6,
+    theta0: &ParamVec,
     period_s: f64,
     cfg: &SolverConfig,
     error: SolveError,
@@ -1669,9 +1675,9 @@ mod tests {
             // A normal matrix as the fit builds it: J^T J of a dozen rows with
             // columns of very different scales, identity rows for unused ones.
             let scale: [f64; NP] = [1e4, 1e4, 1e3, 1e3, 1.0, 1e2, 1e1];
-            let mut n = Mat6::zeros();
+            let mut n = ParamMat::zeros();
             for _ in 0..12 {
-                let g = Vec6::from_fn(|a, _| scale[a] * rng.random_range(-1.0..1.0));
+                let g = ParamVec::from_fn(|a, _| scale[a] * rng.random_range(-1.0..1.0));
                 n += g * g.transpose();
             }
             if rng.random_bool(0.5) {
@@ -1695,7 +1701,7 @@ mod tests {
                     );
                 }
             }
-            let residual = (n * ours - Mat6::identity()).abs().max();
+            let residual = (n * ours - ParamMat::identity()).abs().max();
             assert!(residual < 1e-6, "N N^-1 - I reaches {residual}");
         }
     }
