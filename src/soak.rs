@@ -16,7 +16,9 @@
 //! its window (`last_hit_t_ns`), which is when that hit was due to be sent: so
 //! it includes any lateness of the sender. The sender also logs when it really
 //! sent each hit ([`SendLog`]), and the table gives the latency from that
-//! instant too: the daemon's share, without the harness's own scheduling.
+//! instant too, without the sender's lateness (the client's own scheduling
+//! is still in it), and the daemon's own receive-to-publish p99 from its
+//! histogram.
 
 use std::collections::{HashMap, VecDeque};
 use std::io::{BufRead, BufReader, Read, Write};
@@ -24,7 +26,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -242,14 +244,16 @@ struct SendLog {
 
 impl SendLog {
     /// The hit stamped `due_ns` left the sender at `sent_ns` (both wall clock).
+    /// Two hits with the same stamp share an entry: the later one's.
     fn sent(&mut self, due_ns: i64, sent_ns: i64) {
-        if self.order.len() == SEND_LOG_HITS {
-            if let Some(old) = self.order.pop_front() {
-                self.late_ns.remove(&old);
+        if self.late_ns.insert(due_ns, sent_ns - due_ns).is_none() {
+            self.order.push_back(due_ns);
+            if self.order.len() > SEND_LOG_HITS {
+                if let Some(old) = self.order.pop_front() {
+                    self.late_ns.remove(&old);
+                }
             }
         }
-        self.late_ns.insert(due_ns, sent_ns - due_ns);
-        self.order.push_back(due_ns);
         self.interval_ms.push((sent_ns - due_ns) as f64 / 1e6);
     }
 
@@ -258,11 +262,10 @@ impl SendLog {
         self.late_ns.get(&due_ns).copied()
     }
 
-    /// The lateness of the hits sent since the last call, ms, sorted.
+    /// The lateness of the hits sent since the last call, ms, in the order
+    /// sent (sorted by the caller, after letting go of the lock).
     fn take_interval(&mut self) -> Vec<f64> {
-        let mut v = std::mem::take(&mut self.interval_ms);
-        v.sort_by(f64::total_cmp);
-        v
+        std::mem::take(&mut self.interval_ms)
     }
 }
 
@@ -431,9 +434,10 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                     let sent_ns = wall_clock_ns();
                     socket.send_to(&line, target)?;
                     sent.fetch_add(1, Ordering::Relaxed);
-                    if let Ok(mut log) = send_log.lock() {
-                        log.sent(due, sent_ns);
-                    }
+                    send_log
+                        .lock()
+                        .unwrap_or_else(PoisonError::into_inner)
+                        .sent(due, sent_ns);
                 }
                 round += 1;
             }
@@ -442,8 +446,9 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     };
 
     let rt = crate::cli::runtime()?;
-    // Per fix, the latency from the hit's due instant and from its real send.
-    let latencies: Arc<Mutex<Vec<(f64, f64)>>> = Arc::default();
+    // Per fix, the latency from the hit's due instant and from its real send
+    // (None when the send log no longer holds the hit).
+    let latencies: Arc<Mutex<Vec<(f64, Option<f64>)>>> = Arc::default();
     let client = {
         let latencies = latencies.clone();
         let send_log = send_log.clone();
@@ -477,14 +482,14 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                     ("fix", Some(t)) => {
                         let late_ns = send_log
                             .lock()
-                            .ok()
-                            .and_then(|log| log.lateness_ns(t))
-                            .unwrap_or(0);
+                            .unwrap_or_else(PoisonError::into_inner)
+                            .lateness_ns(t);
                         let ms = (at - t) as f64 / 1e6;
-                        let from_send_ms = (at - t - late_ns) as f64 / 1e6;
-                        if let Ok(mut l) = latencies.lock() {
-                            l.push((ms, from_send_ms));
-                        }
+                        let from_send_ms = late_ns.map(|l| (at - t - l) as f64 / 1e6);
+                        latencies
+                            .lock()
+                            .unwrap_or_else(PoisonError::into_inner)
+                            .push((ms, from_send_ms));
                     }
                     ("missed", _) => missed += p.count.unwrap_or(0),
                     _ => {}
@@ -522,6 +527,8 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     let mut rows: Vec<Row> = Vec::new();
     let mut all_latencies: Vec<f64> = Vec::new();
     let mut all_from_send: Vec<f64> = Vec::new();
+    // Fixes whose hit the send log had forgotten (none expected).
+    let mut unmatched = 0_usize;
     let mut all_send_late: Vec<f64> = Vec::new();
     let started = Instant::now();
     let interval = Duration::from_secs_f64(args.interval_s);
@@ -547,14 +554,19 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
             .zip(cpu)
             .map_or(f64::NAN, |(a, b)| b.since(a).steal_pct);
         interval_cpu = cpu;
-        let pairs = std::mem::take(&mut *latencies.lock().map_err(|_| anyhow::anyhow!("lock"))?);
-        let (mut lat, mut from_send): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
+        // Taken under the locks, sorted after: the sender and the client wait
+        // on them.
+        let pairs = std::mem::take(&mut *latencies.lock().unwrap_or_else(PoisonError::into_inner));
+        let mut send_late = send_log
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take_interval();
+        unmatched += pairs.iter().filter(|(_, f)| f.is_none()).count();
+        let (mut lat, from_send): (Vec<f64>, Vec<Option<f64>>) = pairs.into_iter().unzip();
+        let mut from_send: Vec<f64> = from_send.into_iter().flatten().collect();
         lat.sort_by(f64::total_cmp);
         from_send.sort_by(f64::total_cmp);
-        let send_late = send_log
-            .lock()
-            .map_err(|_| anyhow::anyhow!("lock"))?
-            .take_interval();
+        send_late.sort_by(f64::total_cmp);
         let publish_now = sum_by_label(&text, "beamfix_hit_to_publish_seconds_bucket", "le");
         let row = Row {
             t_s: started.elapsed().as_secs_f64(),
@@ -637,7 +649,8 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         all_latencies.last().copied().unwrap_or(f64::NAN)
     );
     println!(
-        "the same from the instant each hit was really sent (ms): p50 {:.3}  p99 {:.3}  p99.9 {:.3}  max {:.1}; \
+        "the same from the instant each hit was really sent (ms): p50 {:.3}  p99 {:.3}  p99.9 {:.3}  max {:.1} \
+         ({unmatched} fixes whose hit the send log no longer held left out); \
          the sender was late by p50 {:.3}  p99 {:.3}  max {:.1} ms",
         quantile(&all_from_send, 0.5),
         quantile(&all_from_send, 0.99),
@@ -687,8 +700,12 @@ mod tests {
         assert_eq!(log.lateness_ns(1_000), Some(250));
         assert_eq!(log.lateness_ns(2_000), Some(-100));
         assert_eq!(log.lateness_ns(3_000), None);
-        assert_eq!(log.take_interval(), vec![-0.0001, 0.00025]);
+        assert_eq!(log.take_interval(), vec![0.00025, -0.0001]);
         assert!(log.take_interval().is_empty());
+        // A second hit with the same stamp takes the entry over.
+        log.sent(2_000, 2_300);
+        assert_eq!(log.lateness_ns(2_000), Some(300));
+        assert_eq!(log.order.len(), 2);
         for i in 0..SEND_LOG_HITS {
             log.sent(10_000 + i as i64, 10_000 + i as i64);
         }

@@ -472,6 +472,9 @@ fn fit(
     let mut converged = false;
     // The factor of `normal` itself, when the iteration ends on it.
     let mut final_factor = None;
+    // When the iteration ends on a step taken without another pass, the
+    // normal equations are those from before it: the step's predicted decrease.
+    let mut untaken_decrease = 0.0;
     while iterations < MAX_ITERATIONS {
         iterations += 1;
         let mut a = normal;
@@ -509,6 +512,7 @@ fn fit(
             // another pass (the normal matrix is the same to that order).
             theta = candidate;
             cost = (cost - predicted_decrease).max(0.0);
+            untaken_decrease = predicted_decrease;
             converged = true;
             // Undamped, so `a` was `normal`: its factor gives the covariance.
             final_factor = Some(chol);
@@ -552,8 +556,11 @@ fn fit(
         }
     }
     let score = score_for.map(|_| {
-        // The model's own parameters are at their optimum (their gradient is
-        // ~0), so the quadratic form measures the extra parameters' pull.
+        // The quadratic form of the superset's gradient is the model's own
+        // parameters' part plus the extra parameters' pull once the model's are
+        // fitted (the partitioned inverse). At the model's optimum the first is
+        // ~0; when the last step was taken without a pass, the normal equations
+        // are from before it, and the first is that step's predicted decrease.
         let (n, r) = (sup_normal, sup_rhs);
         let mut n = n;
         for a in 0..NP {
@@ -561,7 +568,9 @@ fn fit(
                 n[(a, a)] = 1.0;
             }
         }
-        Cholesky::new(n).map_or(f64::INFINITY, |c| r.dot(&c.solve(&r)))
+        Cholesky::new(n).map_or(f64::INFINITY, |c| {
+            (r.dot(&c.solve(&r)) - untaken_decrease).max(0.0)
+        })
     });
     Ok(Fit {
         theta,
@@ -1865,6 +1874,38 @@ mod tests {
             "{} against {}",
             solution.position_m,
             fix.solution.position_m
+        );
+    }
+
+    #[test]
+    fn the_score_of_a_fit_that_ends_on_a_step_without_a_pass_is_the_score_at_its_solution() {
+        let track = Track::fixed(Vector2::new(60.0, -40.0), 0.4);
+        let (_, obs, fix) = evaluate::steady_window(track);
+        let still = Model {
+            motion: FitMotion::Static,
+            period_known: false,
+            rate_prior: None,
+        };
+        let cv = still.with_motion(FitMotion::ConstantVelocity);
+        let mut theta = start_theta(
+            fix.solution.position_m,
+            Vector2::zeros(),
+            fix.solution.period_s,
+        );
+        theta[ITN] = phase_for(&obs, &theta);
+        let solved = fit(&obs, &[], theta, still, Some(cv), None).expect("fit");
+        // A start a sixth of a sigma off the solution: the first step lowers the
+        // cost by under COST_TOLERANCE, so the fit takes it without a pass.
+        let mut start = solved.theta;
+        start[IX] += solved.cov[(IX, IX)].sqrt() / 6.0;
+        let f = fit(&obs, &[], start, still, Some(cv), None).expect("fit");
+        assert_eq!(f.iterations, 1, "it ends on the first step");
+        let (_, n, r) = evaluate_with(&obs, &[], &f.theta, still, cv.active());
+        let at_solution = r.dot(&Cholesky::new(n).expect("positive definite").solve(&r));
+        let score = f.score.expect("a score");
+        assert!(
+            (score - at_solution).abs() < 2e-3,
+            "{score} against {at_solution} from a pass at the solution"
         );
     }
 }
