@@ -269,6 +269,15 @@ impl SendLog {
     }
 }
 
+/// A fix's arrival at the WebSocket client: its latency from the due instant
+/// of the hit that completed its window, and from that hit's real send (None
+/// when the send log no longer holds the hit).
+#[derive(Debug, Clone, Copy)]
+struct Arrival {
+    from_due_ms: f64,
+    from_send_ms: Option<f64>,
+}
+
 /// One reported interval.
 #[derive(Debug, Clone)]
 struct Row {
@@ -446,9 +455,7 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     };
 
     let rt = crate::cli::runtime()?;
-    // Per fix, the latency from the hit's due instant and from its real send
-    // (None when the send log no longer holds the hit).
-    let latencies: Arc<Mutex<Vec<(f64, Option<f64>)>>> = Arc::default();
+    let latencies: Arc<Mutex<Vec<Arrival>>> = Arc::default();
     let client = {
         let latencies = latencies.clone();
         let send_log = send_log.clone();
@@ -489,7 +496,10 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                         latencies
                             .lock()
                             .unwrap_or_else(PoisonError::into_inner)
-                            .push((ms, from_send_ms));
+                            .push(Arrival {
+                                from_due_ms: ms,
+                                from_send_ms,
+                            });
                     }
                     ("missed", _) => missed += p.count.unwrap_or(0),
                     _ => {}
@@ -556,14 +566,15 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         interval_cpu = cpu;
         // Taken under the locks, sorted after: the sender and the client wait
         // on them.
-        let pairs = std::mem::take(&mut *latencies.lock().unwrap_or_else(PoisonError::into_inner));
+        let arrivals =
+            std::mem::take(&mut *latencies.lock().unwrap_or_else(PoisonError::into_inner));
         let mut send_late = send_log
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
             .take_interval();
-        unmatched += pairs.iter().filter(|(_, f)| f.is_none()).count();
-        let (mut lat, from_send): (Vec<f64>, Vec<Option<f64>>) = pairs.into_iter().unzip();
-        let mut from_send: Vec<f64> = from_send.into_iter().flatten().collect();
+        unmatched += arrivals.iter().filter(|a| a.from_send_ms.is_none()).count();
+        let mut lat: Vec<f64> = arrivals.iter().map(|a| a.from_due_ms).collect();
+        let mut from_send: Vec<f64> = arrivals.iter().filter_map(|a| a.from_send_ms).collect();
         lat.sort_by(f64::total_cmp);
         from_send.sort_by(f64::total_cmp);
         send_late.sort_by(f64::total_cmp);
