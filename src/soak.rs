@@ -440,13 +440,15 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                     line.clear();
                     signer.encode(&hit, &net, &mut line)?;
                     line.push(b'\n');
+                    // Logged before it goes, so that its fix cannot arrive
+                    // before the log holds it.
                     let sent_ns = wall_clock_ns();
-                    socket.send_to(&line, target)?;
-                    sent.fetch_add(1, Ordering::Relaxed);
                     send_log
                         .lock()
                         .unwrap_or_else(PoisonError::into_inner)
                         .sent(due, sent_ns);
+                    socket.send_to(&line, target)?;
+                    sent.fetch_add(1, Ordering::Relaxed);
                 }
                 round += 1;
             }
