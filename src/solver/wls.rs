@@ -53,14 +53,12 @@ const MAX_RESTARTS: usize = 3;
 const POSITION_TOLERANCE_M: f64 = 1e-8;
 /// A proposed step that would lower the cost (a chi-square) by less than this is
 /// taken without another pass and ends the iteration: it moves the estimate by
-/// at most a third of its standard deviation (the decrease is the step's
-/// squared length in standard deviations), and what remains after it is of the
-/// order of the step times the model's curvature over it. Over the first 30,000
-/// hits of `bench locate`'s stream, 0.1 against 1e-3 moved 99.9 % of the fixes
-/// by under 0.01 of their drms and saved 14 % of the fits' passes; at 1.0 the
-/// Rhine's moving RMS rose 4 % (`bench accuracy`). (At 1e-4, half the fits paid
-/// a pass for a step of a hundredth of a sigma.)
-const COST_TOLERANCE: f64 = 0.1;
+/// at most three hundredths of its standard deviation (the decrease is the
+/// step's squared length in standard deviations), and what remains after it is
+/// of the order of its square. (At 1e-4, half the fits paid a pass for a step of
+/// a hundredth of a sigma. At 0.1, 3 % fewer instructions, a noiseless window
+/// came out 2.4 um off: the noiseless round trip must hold to 1 um.)
+const COST_TOLERANCE: f64 = 1e-3;
 /// Relative distance from the window's period estimate within which the previous
 /// fix's period starts the fit.
 const HINT_PERIOD_TOLERANCE: f64 = 0.03;
@@ -1894,17 +1892,18 @@ mod tests {
         );
         theta[ITN] = phase_for(&obs, &theta);
         let solved = fit(&obs, &[], theta, still, Some(cv), None).expect("fit");
-        // A start a sixth of a sigma off the solution: the first step lowers the
-        // cost by under COST_TOLERANCE, so the fit takes it without a pass.
+        // A start a sixtieth of a sigma off the solution: the first step lowers
+        // the cost by under COST_TOLERANCE (about 3e-4), so the fit takes it
+        // without a pass.
         let mut start = solved.theta;
-        start[IX] += solved.cov[(IX, IX)].sqrt() / 6.0;
+        start[IX] += solved.cov[(IX, IX)].sqrt() / 60.0;
         let f = fit(&obs, &[], start, still, Some(cv), None).expect("fit");
         assert_eq!(f.iterations, 1, "it ends on the first step");
         let (_, n, r) = evaluate_with(&obs, &[], &f.theta, still, cv.active());
         let at_solution = r.dot(&Cholesky::new(n).expect("positive definite").solve(&r));
         let score = f.score.expect("a score");
         assert!(
-            (score - at_solution).abs() < 2e-3,
+            (score - at_solution).abs() < 3e-5,
             "{score} against {at_solution} from a pass at the solution"
         );
     }
