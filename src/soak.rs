@@ -728,15 +728,19 @@ mod tests {
         assert_eq!(log.late_ns.len(), SEND_LOG_HITS);
     }
 
+    /// Cumulative histogram buckets as `sum_by_label` reads them: two finite
+    /// bounds (seconds) and `+Inf`.
+    fn buckets(bounds: [&str; 2], counts: [f64; 3]) -> Vec<(String, f64)> {
+        vec![
+            (bounds[0].to_owned(), counts[0]),
+            (bounds[1].to_owned(), counts[1]),
+            ("+Inf".to_owned(), counts[2]),
+        ]
+    }
+
     #[test]
     fn a_bucket_quantile_reads_what_the_histogram_gained_between_scrapes() {
-        let buckets = |counts: [f64; 3]| {
-            vec![
-                ("0.001".to_owned(), counts[0]),
-                ("0.002".to_owned(), counts[1]),
-                ("+Inf".to_owned(), counts[2]),
-            ]
-        };
+        let buckets = |counts| buckets(["0.001", "0.002"], counts);
         // 100 before, all fast; then 100 more, 10 of them slow.
         let before = buckets([100.0, 100.0, 100.0]);
         let now = buckets([190.0, 200.0, 200.0]);
@@ -765,13 +769,7 @@ mod tests {
 
     #[test]
     fn the_longest_step_is_bounded_by_the_first_bucket_holding_every_one() {
-        let buckets = |counts: [f64; 3]| {
-            vec![
-                ("0.00001".to_owned(), counts[0]),
-                ("0.00002".to_owned(), counts[1]),
-                ("+Inf".to_owned(), counts[2]),
-            ]
-        };
+        let buckets = |counts| buckets(["0.00001", "0.00002"], counts);
         assert_eq!(
             longest_step(&buckets([3.0, 4.0, 4.0]), 4.0),
             "every one within 0.02 ms"

@@ -56,8 +56,9 @@ const POSITION_TOLERANCE_M: f64 = 1e-8;
 /// at most three hundredths of its standard deviation (the decrease is the
 /// step's squared length in standard deviations), and what remains after it is
 /// of the order of its square. (At 1e-4, half the fits paid a pass for a step of
-/// a hundredth of a sigma. At 0.1, 3 % fewer instructions, a noiseless window
-/// came out 2.4 um off: the noiseless round trip must hold to 1 um.)
+/// a hundredth of a sigma. At 0.1, which took 3 % fewer instructions, a
+/// noiseless window came out 2.4 um off: the noiseless round trip must hold to
+/// 1 um, `tests/solver.rs`.)
 const COST_TOLERANCE: f64 = 1e-3;
 /// Relative distance from the window's period estimate within which the previous
 /// fix's period starts the fit.
