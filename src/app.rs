@@ -30,16 +30,24 @@ use crate::publish::{self, AppState, EventKind, Snapshots, StreamEvent};
 
 /// Hits the engine takes from its queue at a time.
 const ENGINE_BATCH: usize = 512;
-/// Vessels an engine writes into its next snapshot map between two batches of hits.
+/// Vessels an engine writes into its next snapshot map in one step (a step runs
+/// when no hit is queued, or after a batch once STEP_AFTER_BATCH_GAP has passed
+/// since the last one).
 const SNAPSHOT_STEP_VESSELS: usize = 32;
-/// How often the gauges spanning every shard are set (each costs a merge of the
-/// shards' snapshots).
+/// How often the gauges spanning every shard are set (from a merge of the
+/// shards' sensor views).
 const STATUS_EVERY: Duration = Duration::from_secs(1);
+/// Under hits that never leave an engine's queue empty, a batch is followed by
+/// one snapshot or expiry step once this long has passed since the last step:
+/// one step per batch at most, so under saturation a snapshot round of
+/// thousands of vessels spans several snapshot intervals, and the REST view is
+/// that much older, rather than the hits waiting for it.
+const STEP_AFTER_BATCH_GAP: Duration = Duration::from_millis(1);
 /// How often silent vessels and emitters are expired.
 const EXPIRE_EVERY: Duration = Duration::from_secs(1);
 /// Vessels an engine removes in one expiry step (1.4-2.4 us each in
 /// `examples/expire_cost.rs`, before its tombstone is sent); more due are
-/// removed in further steps between batches of hits.
+/// removed in further steps, taken as snapshot steps are.
 const EXPIRE_STEP_VESSELS: usize = 256;
 
 /// The daemon's process clock: nanoseconds since it started, on tokio's clock
@@ -256,8 +264,17 @@ impl App {
                 clock,
                 active_reported: 0,
                 evicted_reported: 0,
-                snapshot_due: false,
+                // Every engine publishes a first snapshot at once, before its
+                // ticks (which are spread over the interval) begin.
+                snapshot_due: true,
                 expire_more: false,
+                stepped_at: Instant::now(),
+                // The engines' snapshot rounds take turns rather than all
+                // starting at the same tick.
+                snapshot_phase: config
+                    .server
+                    .snapshot_interval
+                    .mul_f64(shard as f64 / config.server.engine_shards.max(1) as f64),
                 recorder: recorder.clone(),
                 shard: u16::try_from(shard).unwrap_or(u16::MAX),
                 seq: 0,
@@ -388,11 +405,13 @@ async fn report_status(
             () = shutdown.cancelled() => return,
             _ = tick.tick() => {}
         }
-        let latest = snapshots.latest();
-        let online = latest.sensors.iter().filter(|s| s.online).count();
+        // The sensors only: merging the shards' vessels too cost milliseconds
+        // of a runtime worker every second for a fleet of thousands.
+        let sensors = snapshots.sensors();
+        let online = sensors.iter().filter(|s| s.online).count();
         let gauge = |n: usize| i64::try_from(n).unwrap_or(i64::MAX);
         metrics.sensors_online.set(gauge(online));
-        exclusions_reported = report_integrity(&latest.sensors, &metrics, exclusions_reported);
+        exclusions_reported = report_integrity(&sensors, &metrics, exclusions_reported);
         hits_depth.set(gauge(hits.queued()));
         ws_depth.set(gauge(events.len()));
     }
@@ -498,6 +517,10 @@ struct EngineDriver {
     snapshot_due: bool,
     /// An expiry step left vessels due for the next.
     expire_more: bool,
+    /// When the last snapshot or expiry step ran.
+    stepped_at: Instant,
+    /// How far into each snapshot interval this engine's rounds begin.
+    snapshot_phase: Duration,
     /// The recording's queue, when recording.
     recorder: Option<crate::recording::Recorder>,
     /// This engine's index among the shards, and its count of hits and expiries
@@ -512,12 +535,26 @@ impl EngineDriver {
     async fn run(mut self, mut hits: mpsc::Receiver<IngestHit>) {
         let server = self.engine.config().server.clone();
         let mut batch = Vec::with_capacity(ENGINE_BATCH);
-        let mut snapshot_tick = tokio::time::interval(server.snapshot_interval);
+        let mut snapshot_tick = tokio::time::interval_at(
+            tokio::time::Instant::now() + self.snapshot_phase,
+            server.snapshot_interval,
+        );
         snapshot_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         let mut expire_tick = tokio::time::interval(EXPIRE_EVERY);
         expire_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         loop {
             tokio::select! {
+                // In this order: the timers (the snapshot tick only sets a flag;
+                // the expiry tick takes one expiry step), then hits, then a
+                // snapshot or expiry step. So a step runs when no hit is queued,
+                // and otherwise only after a batch, once STEP_AFTER_BATCH_GAP has
+                // passed, or on the expiry tick. (Taken in random turns, a
+                // snapshot round's steps, milliseconds of them back to back, held
+                // the hits that came meanwhile: the daemon's latency tail,
+                // docs/performance.md, ninth session.)
+                biased;
+                _ = snapshot_tick.tick() => self.snapshot_due = true,
+                _ = expire_tick.tick() => self.expire(),
                 n = hits.recv_many(&mut batch, ENGINE_BATCH) => {
                     if n == 0 {
                         break;
@@ -529,17 +566,18 @@ impl EngineDriver {
                         // Counted once handled, so "processed" includes its outcome.
                         self.counters[transport_index(transport)].processed.inc();
                     }
-
+                    // Under load that never empties the queue, snapshots and
+                    // expiry still move on, a step after a batch.
+                    if self.stepped_at.elapsed() >= STEP_AFTER_BATCH_GAP {
+                        if self.expire_more {
+                            self.expire();
+                        } else if self.snapshot_due {
+                            self.snapshot_step();
+                        }
+                    }
                 }
-                _ = snapshot_tick.tick() => {
-                    self.snapshot_due = true;
-                    self.snapshot_step();
-                }
-                // Between batches, a snapshot under way takes another step, and
-                // so does an expiry that left vessels due.
-                () = std::future::ready(()), if self.snapshot_due => self.snapshot_step(),
                 () = std::future::ready(()), if self.expire_more => self.expire(),
-                _ = expire_tick.tick() => self.expire(),
+                () = std::future::ready(()), if self.snapshot_due => self.snapshot_step(),
             }
         }
         let last = self.engine.snapshot(self.clock.now_ns());
@@ -652,6 +690,7 @@ impl EngineDriver {
     }
 
     fn snapshot_step(&mut self) {
+        self.stepped_at = Instant::now();
         if let Some(snapshot) = self
             .engine
             .snapshot_step(self.clock.now_ns(), SNAPSHOT_STEP_VESSELS)
@@ -727,6 +766,7 @@ impl EngineDriver {
     fn expire(&mut self) {
         let wall_ns = wall_clock_ns();
         let started = Instant::now();
+        self.stepped_at = started;
         let step = self
             .engine
             .expire_step(self.clock.now_ns(), wall_ns, EXPIRE_STEP_VESSELS);

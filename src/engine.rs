@@ -180,33 +180,39 @@ pub fn merge(parts: &[Arc<Snapshot>]) -> Arc<Snapshot> {
         [one] => one.clone(),
         [first, rest @ ..] => {
             let mut vessels = BTreeMap::clone(&first.vessels);
-            let mut sensors = first.sensors.clone();
-            let mut taken_at_ns = first.taken_at_ns;
             for part in rest {
-                taken_at_ns = taken_at_ns.min(part.taken_at_ns);
                 for (k, v) in part.vessels.iter() {
                     vessels.insert(k.clone(), v.clone());
                 }
-                for (s, p) in sensors.iter_mut().zip(&part.sensors) {
-                    s.hits_total += p.hits_total;
-                    s.rate_hz += p.rate_hz;
-                    s.online |= p.online;
-                    s.last_received_age_ns = match (s.last_received_age_ns, p.last_received_age_ns)
-                    {
-                        (Some(a), Some(b)) => Some(a.min(b)),
-                        (a, b) => a.or(b),
-                    };
-                    s.last_hit_t_ns = s.last_hit_t_ns.max(p.last_hit_t_ns);
-                    s.health = s.health.worse(p.health);
-                }
             }
             Arc::new(Snapshot {
-                taken_at_ns,
+                taken_at_ns: parts.iter().map(|p| p.taken_at_ns).min().unwrap_or(0),
                 vessels: Arc::new(vessels),
-                sensors,
+                sensors: merge_sensors(parts.iter().map(|p| p.sensors.as_slice())),
             })
         }
     }
+}
+
+/// The sensor views of every shard as one (each shard counts the hits it got),
+/// without the vessels: a merge of these costs the sensors, not the fleet.
+#[must_use]
+pub fn merge_sensors<'a>(mut parts: impl Iterator<Item = &'a [SensorView]>) -> Vec<SensorView> {
+    let mut sensors = parts.next().map(<[SensorView]>::to_vec).unwrap_or_default();
+    for part in parts {
+        for (s, p) in sensors.iter_mut().zip(part) {
+            s.hits_total += p.hits_total;
+            s.rate_hz += p.rate_hz;
+            s.online |= p.online;
+            s.last_received_age_ns = match (s.last_received_age_ns, p.last_received_age_ns) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            };
+            s.last_hit_t_ns = s.last_hit_t_ns.max(p.last_hit_t_ns);
+            s.health = s.health.worse(p.health);
+        }
+    }
+    sensors
 }
 
 /// The pipeline, tracker and sensor status of one daemon.

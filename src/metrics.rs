@@ -31,8 +31,9 @@ pub struct Metrics {
     pub track_updates: IntCounterVec,
     pub tracks_expired: IntCounter,
     pub solve_seconds: Histogram,
-    /// An engine's expiry step (once a second, and again between batches while
-    /// vessels are left due), during which it handles no hit.
+    /// An engine's expiry step (once a second, and again while vessels are left
+    /// due: when no hit is queued, or after a batch under load), during which it
+    /// handles no hit.
     pub expire_seconds: Histogram,
     pub hit_to_publish_seconds: Histogram,
     pub fix_drms_meters: Histogram,

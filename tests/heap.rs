@@ -30,9 +30,16 @@ fn live_bytes() -> i64 {
 const EXPIRE_EVERY_NS: i64 = 1_000_000_000;
 const EXPIRE_STEP_VESSELS: usize = 256;
 
+/// `live_bytes` counts the whole process, so the tests of this file run one at
+/// a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Live bytes at the end of each round of `rounds`, each round the fleet's
 /// `cycle_s` seconds of hits under emitter ids of its own.
 fn live_bytes_by_round(vessels: usize, cycle_s: f64, rounds: i64) -> Vec<i64> {
+    let _alone = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let scenario = beamfix::loadtest::fleet(vessels, cycle_s, 7).expect("fleet");
     let hits = scenario.run().hits;
     let config = Arc::new(scenario.config.clone());
@@ -95,7 +102,7 @@ fn the_engines_live_heap_holds_flat_while_rounds_of_new_vessels_come_and_expire(
     );
 }
 
-/// The figures of docs/soak.md: `cargo test --release --test heap -- --ignored
+/// The figures of docs/performance.md (ninth session): `cargo test --release --test heap -- --ignored
 /// --nocapture` (300 vessels, ten rounds).
 #[test]
 #[ignore = "a measurement; run in release"]

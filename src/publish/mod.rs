@@ -98,6 +98,14 @@ impl Snapshots {
         crate::engine::merge(&parts)
     }
 
+    /// The shards' latest sensor views as one, without merging their vessels
+    /// (which costs milliseconds for a large fleet).
+    #[must_use]
+    pub fn sensors(&self) -> Vec<crate::sensor_status::SensorView> {
+        let parts: Vec<Arc<Snapshot>> = self.shards.iter().map(|r| r.borrow().clone()).collect();
+        crate::engine::merge_sensors(parts.iter().map(|p| p.sensors.as_slice()))
+    }
+
     /// Whether every engine task still runs.
     #[must_use]
     pub fn engines_alive(&self) -> bool {

@@ -135,3 +135,76 @@ async fn vessels_tracks_and_sensors_are_served_as_json_and_geojson() {
     assert_eq!(app.get("/api/v1/vessels?bbox=1,2,3").await.0, 400);
     app.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_snapshot_keeps_up_while_hits_keep_the_engine_busy() {
+    // One engine, which takes hits before snapshot steps; under hits that
+    // never leave its queue empty it must still take a step now and then, or
+    // the REST view would stand still until the load eased.
+    let app = crate::helpers::spawn_app_with(|c| {
+        c.server.engine_shards = 1;
+        c.server.snapshot_interval = std::time::Duration::from_millis(20);
+    })
+    .await;
+    // Two minutes of the Rhine under 15 sets of emitter ids, posted at once:
+    // seconds of solving for an unoptimised build, each emitter within its
+    // burst allowance.
+    let traffic = rhine(120.0);
+    let mut body = String::new();
+    let copies = 15;
+    for hit in &traffic.hits {
+        for copy in 0..copies {
+            let mut h = hit.clone();
+            h.emitter =
+                beamfix::model::EmitterId::new(&format!("{}-c{copy}", hit.emitter.as_str()));
+            body.push_str(
+                std::str::from_utf8(&crate::helpers::line(&h, &app.config)).expect("UTF-8"),
+            );
+        }
+    }
+    let total = (traffic.hits.len() * copies) as u64;
+    let poster = {
+        let url = format!("http://{}/api/v1/hits", app.addrs.http);
+        tokio::spawn(async move {
+            reqwest::Client::new()
+                .post(url)
+                .header("content-type", "application/x-ndjson")
+                .bearer_auth(crate::helpers::ADMIN_TOKEN)
+                .body(body)
+                .send()
+                .await
+                .expect("POST")
+                .status()
+                .as_u16()
+        })
+    };
+    // Hits handled when the snapshot first showed a fixed vessel, read after
+    // the snapshot, so that the count is not too low.
+    let deadline = tokio::time::Instant::now() + std::time::Duration::from_secs(60);
+    let processed = loop {
+        let v = app.get_json("/api/v1/vessels").await;
+        let processed = app.processed();
+        let fixed = v["vessels"]
+            .as_array()
+            .is_some_and(|a| a.iter().any(|x| x["fixes"].as_u64().unwrap_or(0) > 0));
+        if fixed {
+            break processed;
+        }
+        assert!(
+            processed < total,
+            "every hit was handled before the snapshot showed one fix"
+        );
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "no fix in the snapshot after {processed} of {total} hits"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    };
+    assert!(
+        processed < total / 2,
+        "the snapshot first showed a vessel after {processed} of {total} hits were handled"
+    );
+    assert_eq!(poster.await.expect("poster"), 200);
+    app.wait_processed(total).await;
+    app.stop().await;
+}
