@@ -43,12 +43,13 @@ const STATUS_EVERY: Duration = Duration::from_secs(1);
 /// thousands of vessels spans several snapshot intervals, and the REST view is
 /// that much older, rather than the hits waiting for it.
 const STEP_AFTER_BATCH_GAP: Duration = Duration::from_millis(1);
-/// How often silent vessels and emitters are expired.
-const EXPIRE_EVERY: Duration = Duration::from_secs(1);
+/// How often silent vessels and emitters are expired (public for
+/// `tests/heap.rs`, which drives an engine at the daemon's cadence).
+pub const EXPIRE_EVERY: Duration = Duration::from_secs(1);
 /// Vessels an engine removes in one expiry step (1.4-2.4 us each in
 /// `examples/expire_cost.rs`, before its tombstone is sent); more due are
 /// removed in further steps, taken as snapshot steps are.
-const EXPIRE_STEP_VESSELS: usize = 256;
+pub const EXPIRE_STEP_VESSELS: usize = 256;
 
 /// The daemon's process clock: nanoseconds since it started, on tokio's clock
 /// (so paused-time tests control it).

@@ -9,6 +9,7 @@
 use std::alloc::System;
 use std::sync::Arc;
 
+use beamfix::app::{EXPIRE_EVERY, EXPIRE_STEP_VESSELS};
 use beamfix::engine::{Engine, Snapshot};
 use beamfix::model::EmitterId;
 use stats_alloc::{StatsAlloc, INSTRUMENTED_SYSTEM};
@@ -25,17 +26,15 @@ fn live_bytes() -> i64 {
         - i64::try_from(s.bytes_deallocated).unwrap_or(i64::MAX)
 }
 
-/// The daemon's cadence (`app::EngineDriver`): an expiry step of at most this
-/// many vessels every second, and a snapshot every `server.snapshot_interval`.
-const EXPIRE_EVERY_NS: i64 = 1_000_000_000;
-const EXPIRE_STEP_VESSELS: usize = 256;
-
 /// `live_bytes` counts the whole process, so the tests of this file run one at
 /// a time.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Live bytes at the end of each round of `rounds`, each round the fleet's
-/// `cycle_s` seconds of hits under emitter ids of its own.
+/// `cycle_s` seconds of hits under emitter ids of its own, at the daemon's
+/// cadence (`app::EngineDriver`): an expiry step of at most
+/// `EXPIRE_STEP_VESSELS` every `EXPIRE_EVERY`, a snapshot every
+/// `server.snapshot_interval`.
 fn live_bytes_by_round(vessels: usize, cycle_s: f64, rounds: i64) -> Vec<i64> {
     let _alone = ONE_AT_A_TIME
         .lock()
@@ -45,11 +44,12 @@ fn live_bytes_by_round(vessels: usize, cycle_s: f64, rounds: i64) -> Vec<i64> {
     let config = Arc::new(scenario.config.clone());
     let snapshot_every_ns =
         i64::try_from(config.server.snapshot_interval.as_nanos()).expect("interval");
+    let expire_every_ns = i64::try_from(EXPIRE_EVERY.as_nanos()).expect("interval");
     let first_ns = hits.first().expect("hits").t_ns;
     let round_ns = hits.last().expect("hits").t_ns - first_ns + 1_000_000;
     let mut engine = Engine::new(config);
     let mut published = Arc::new(Snapshot::default());
-    let mut next_expiry_ns = first_ns + EXPIRE_EVERY_NS;
+    let mut next_expiry_ns = first_ns + expire_every_ns;
     let mut next_snapshot_ns = first_ns + snapshot_every_ns;
     let before = live_bytes();
     let mut by_round = Vec::new();
@@ -67,7 +67,7 @@ fn live_bytes_by_round(vessels: usize, cycle_s: f64, rounds: i64) -> Vec<i64> {
                     .expire_step(next_expiry_ns, next_expiry_ns, EXPIRE_STEP_VESSELS)
                     .more
                 {}
-                next_expiry_ns += EXPIRE_EVERY_NS;
+                next_expiry_ns += expire_every_ns;
             }
             if now_ns >= next_snapshot_ns {
                 let snapshot = Arc::new(engine.snapshot(next_snapshot_ns));

@@ -94,16 +94,20 @@ impl Snapshots {
     /// The shards' latest snapshots as one.
     #[must_use]
     pub fn latest(&self) -> Arc<Snapshot> {
-        let parts: Vec<Arc<Snapshot>> = self.shards.iter().map(|r| r.borrow().clone()).collect();
-        crate::engine::merge(&parts)
+        crate::engine::merge(&self.parts())
     }
 
     /// The shards' latest sensor views as one, without merging their vessels
     /// (which costs milliseconds for a large fleet).
     #[must_use]
     pub fn sensors(&self) -> Vec<crate::sensor_status::SensorView> {
-        let parts: Vec<Arc<Snapshot>> = self.shards.iter().map(|r| r.borrow().clone()).collect();
+        let parts = self.parts();
         crate::engine::merge_sensors(parts.iter().map(|p| p.sensors.as_slice()))
+    }
+
+    /// Each shard's latest snapshot (the watch is borrowed only to clone it).
+    fn parts(&self) -> Vec<Arc<Snapshot>> {
+        self.shards.iter().map(|r| r.borrow().clone()).collect()
     }
 
     /// Whether every engine task still runs.

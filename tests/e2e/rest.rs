@@ -5,7 +5,9 @@ use std::collections::BTreeSet;
 
 use serde_json::Value;
 
-use crate::helpers::{rhine, send_paced, spawn_app, wait_until, TestApp, Via};
+use crate::helpers::{
+    line, rhine, send_paced, spawn_app, spawn_app_with, wait_until, TestApp, Via, DEADLINE,
+};
 
 async fn app_with_traffic() -> TestApp {
     let app = spawn_app().await;
@@ -141,7 +143,7 @@ async fn the_snapshot_keeps_up_while_hits_keep_the_engine_busy() {
     // One engine, which takes hits before snapshot steps; under hits that
     // never leave its queue empty it must still take a step now and then, or
     // the REST view would stand still until the load eased.
-    let app = crate::helpers::spawn_app_with(|c| {
+    let app = spawn_app_with(|c| {
         c.server.engine_shards = 1;
         c.server.snapshot_interval = std::time::Duration::from_millis(20);
     })
@@ -157,54 +159,41 @@ async fn the_snapshot_keeps_up_while_hits_keep_the_engine_busy() {
             let mut h = hit.clone();
             h.emitter =
                 beamfix::model::EmitterId::new(&format!("{}-c{copy}", hit.emitter.as_str()));
-            body.push_str(
-                std::str::from_utf8(&crate::helpers::line(&h, &app.config)).expect("UTF-8"),
-            );
+            body.push_str(std::str::from_utf8(&line(&h, &app.config)).expect("UTF-8"));
         }
     }
     let total = (traffic.hits.len() * copies) as u64;
-    let poster = {
-        let url = format!("http://{}/api/v1/hits", app.addrs.http);
-        tokio::spawn(async move {
-            reqwest::Client::new()
-                .post(url)
-                .header("content-type", "application/x-ndjson")
-                .bearer_auth(crate::helpers::ADMIN_TOKEN)
-                .body(body)
-                .send()
-                .await
-                .expect("POST")
-                .status()
-                .as_u16()
-        })
-    };
     // Hits handled when the snapshot first showed a fixed vessel, read after
-    // the snapshot, so that the count is not too low.
-    let deadline = tokio::time::Instant::now() + std::time::Duration::from_secs(60);
-    let processed = loop {
-        let v = app.get_json("/api/v1/vessels").await;
-        let processed = app.processed();
-        let fixed = v["vessels"]
-            .as_array()
-            .is_some_and(|a| a.iter().any(|x| x["fixes"].as_u64().unwrap_or(0) > 0));
-        if fixed {
-            break processed;
+    // the snapshot, so that the count is not too low; polled while the post
+    // is under way.
+    let first_shown = async {
+        let deadline = tokio::time::Instant::now() + DEADLINE;
+        loop {
+            let v = app.get_json("/api/v1/vessels").await;
+            let processed = app.processed();
+            let fixed = v["vessels"]
+                .as_array()
+                .is_some_and(|a| a.iter().any(|x| x["fixes"].as_u64().unwrap_or(0) > 0));
+            if fixed {
+                break processed;
+            }
+            assert!(
+                processed < total,
+                "every hit was handled before the snapshot showed one fix"
+            );
+            assert!(
+                tokio::time::Instant::now() < deadline,
+                "no fix in the snapshot after {processed} of {total} hits"
+            );
+            tokio::time::sleep(std::time::Duration::from_millis(5)).await;
         }
-        assert!(
-            processed < total,
-            "every hit was handled before the snapshot showed one fix"
-        );
-        assert!(
-            tokio::time::Instant::now() < deadline,
-            "no fix in the snapshot after {processed} of {total} hits"
-        );
-        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
     };
+    let ((status, _), processed) = tokio::join!(app.post("/api/v1/hits", body), first_shown);
     assert!(
         processed < total / 2,
         "the snapshot first showed a vessel after {processed} of {total} hits were handled"
     );
-    assert_eq!(poster.await.expect("poster"), 200);
+    assert_eq!(status, 200);
     app.wait_processed(total).await;
     app.stop().await;
 }
