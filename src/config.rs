@@ -4,7 +4,6 @@
 //! Parse, don't validate: every later stage can rely on a `Config` having at least
 //! three distinct sensors, finite coordinates, positive sigmas and a usable frame.
 
-use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -12,7 +11,7 @@ use nalgebra::Vector2;
 use serde::Deserialize;
 
 use crate::geo::{GeoError, UtmFrame};
-use crate::model::SensorIndex;
+use crate::model::{FastMap, SensorIndex};
 use crate::solver::geometry::{chi2_upper_quantile, Chi2Table};
 
 pub mod dashboard;
@@ -300,7 +299,7 @@ pub struct Network {
     pub positions_m: Vec<Vector2<f64>>,
     /// Per-sensor 1-sigma timing error, seconds.
     pub timing_sigma_s: Vec<f64>,
-    index: HashMap<String, SensorIndex>,
+    index: FastMap<String, SensorIndex>,
 }
 
 impl Network {
@@ -391,7 +390,7 @@ impl Network {
             frame = UtmFrame::new(zone);
         }
         let mut utm = Vec::with_capacity(sensors.len());
-        let mut index = HashMap::with_capacity(sensors.len());
+        let mut index = FastMap::with_capacity_and_hasher(sensors.len(), Default::default());
         let mut timing_sigma_s = Vec::with_capacity(sensors.len());
         for (i, s) in sensors.iter().enumerate() {
             let (e, n) =

@@ -21,7 +21,7 @@
 use std::cmp::Reverse;
 use std::collections::hash_map::Entry;
 use std::collections::{BinaryHeap, HashMap};
-use std::hash::Hash;
+use std::hash::{BuildHasher, Hash};
 
 /// Stale instants [`Deadlines::compact`] lets stand beyond twice the map's size.
 const COMPACT_SLACK: usize = 1024;
@@ -49,9 +49,9 @@ impl<K: Ord + Clone + Hash + Eq> Deadlines<K> {
     /// The value of `key` in `map`. A new one is made by `make` from the
     /// instant it is queued at, `due_ns`, and queued there: the one place an
     /// entry and its queued instant are made together.
-    pub fn entry<'m, V>(
+    pub fn entry<'m, V, S: BuildHasher>(
         &mut self,
-        map: &'m mut HashMap<K, V>,
+        map: &'m mut HashMap<K, V, S>,
         key: &K,
         due_ns: i64,
         make: impl FnOnce(i64) -> V,
@@ -80,7 +80,11 @@ impl<K: Ord + Clone + Hash + Eq> Deadlines<K> {
     /// entries removed from `map` other than by [`Deadlines::expire`] (the
     /// grouper's eviction) cannot make the queue grow without bound. It costs
     /// a pass over the queue, once per as many removals as there are entries.
-    pub fn compact<V>(&mut self, map: &HashMap<K, V>, queued_ns: impl Fn(&V) -> i64) {
+    pub fn compact<V, S: BuildHasher>(
+        &mut self,
+        map: &HashMap<K, V, S>,
+        queued_ns: impl Fn(&V) -> i64,
+    ) {
         if self.heap.len() <= 2 * map.len() + COMPACT_SLACK {
             return;
         }
@@ -103,9 +107,9 @@ impl<K: Ord + Clone + Hash + Eq> Deadlines<K> {
     /// - `queued_ns` is where an entry keeps the instant it is queued at;
     /// - `expires_at_ns` is an entry's true expiry instant (it lives while
     ///   `now_ns` is at most that), or `None` if it is to go at once.
-    pub fn expire<V>(
+    pub fn expire<V, S: BuildHasher>(
         &mut self,
-        map: &mut HashMap<K, V>,
+        map: &mut HashMap<K, V, S>,
         now_ns: i64,
         max_removed: usize,
         queued_ns: impl Fn(&mut V) -> &mut i64,

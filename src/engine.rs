@@ -7,12 +7,12 @@
 //! nothing here locks. Process time (`now_ns`) is an argument; data time is the
 //! hits' own.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use crate::config::Config;
 use crate::deadline::Deadlines;
-use crate::model::{EmitterId, Hit};
+use crate::model::{EmitterId, FastMap, Hit};
 use crate::pipeline::{Fix, NoFix, Output, Pipeline};
 use crate::sensor_status::{SensorStatus, SensorView};
 use crate::sweep::{Pending, Rejection};
@@ -223,7 +223,7 @@ pub struct Engine {
     tracker: Tracker,
     sensors: SensorStatus,
     /// Boxed, as the grouper's states are (`sweep::Grouper`).
-    vessels: HashMap<EmitterId, Box<VesselState>>,
+    vessels: FastMap<EmitterId, Box<VesselState>>,
     /// When vessels without a track may expire.
     deadlines: Deadlines<EmitterId>,
     /// Vessels changed since the last snapshot (each listed once, by its flag).
@@ -248,7 +248,7 @@ impl Engine {
             pipeline: Pipeline::new(Config::clone(&config), config.solver.method),
             tracker: Tracker::new(config.tracking.clone()),
             sensors: SensorStatus::new(config.network.len(), offline_after_ns),
-            vessels: HashMap::new(),
+            vessels: FastMap::default(),
             deadlines: Deadlines::default(),
             dirty: Vec::new(),
             removed: Vec::new(),

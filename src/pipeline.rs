@@ -2,7 +2,6 @@
 //! no-fixes out. `beamfix locate` drives it from a file, the daemon from sockets;
 //! both call exactly this code.
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use nalgebra::Vector2;
@@ -10,7 +9,7 @@ use nalgebra::Vector2;
 use crate::config::{Config, Method};
 use crate::deadline::Deadlines;
 use crate::integrity::IntegrityMonitor;
-use crate::model::{EmitterId, Hit, SensorIndex, NS_PER_S};
+use crate::model::{EmitterId, FastMap, Hit, SensorIndex, NS_PER_S};
 use crate::solver::{self, Hint, Observation, RatePrior, Solution, SolveError, Window};
 use crate::sweep::{Grouped, Grouper, Pending, Rejection, StoredHit};
 
@@ -171,7 +170,7 @@ pub struct Pipeline {
     method: Method,
     grouper: Grouper,
     /// Boxed, as the grouper's states are (`sweep::Grouper`).
-    memory: HashMap<EmitterId, Box<EmitterMemory>>,
+    memory: FastMap<EmitterId, Box<EmitterMemory>>,
     memory_deadlines: Deadlines<EmitterId>,
     utm_zone: Arc<str>,
     obs: Vec<Observation>,
@@ -198,7 +197,7 @@ impl Pipeline {
                 .with_limits(crate::sweep::EmitterLimits::of(&config.limits)),
             method,
             config,
-            memory: HashMap::new(),
+            memory: FastMap::default(),
             memory_deadlines: Deadlines::default(),
             utm_zone,
             obs: Vec::new(),

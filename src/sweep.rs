@@ -7,12 +7,12 @@
 //! rotation. A hit that arrives late (within the reorder window) is stored for
 //! later windows but completes none, so no window is solved twice.
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::VecDeque;
 
 use crate::admission::TokenBucket;
 use crate::config::{GroupingConfig, RadarConfig};
 use crate::deadline::Deadlines;
-use crate::model::{EmitterId, Hit, SensorIndex, NS_PER_S};
+use crate::model::{EmitterId, FastMap, Hit, SensorIndex, NS_PER_S};
 
 /// Share of a period by which rotation slots stop short of a whole rotation, so
 /// that the same sensor's hit one rotation earlier falls in the older slot even
@@ -271,7 +271,7 @@ pub struct Grouper {
     radar: RadarConfig,
     /// Boxed, so that a bucket is small: the map churns as emitters come and
     /// go, and its rehashes and one-time doubling move buckets, not states.
-    emitters: HashMap<EmitterId, Box<EmitterState>>,
+    emitters: FastMap<EmitterId, Box<EmitterState>>,
     deadlines: Deadlines<EmitterId>,
     /// Output buffer reused across windows.
     window: Vec<StoredHit>,
@@ -285,7 +285,7 @@ impl Grouper {
         Self {
             grouping,
             radar,
-            emitters: HashMap::new(),
+            emitters: FastMap::default(),
             deadlines: Deadlines::default(),
             window: Vec::new(),
             limits: None,
@@ -500,6 +500,8 @@ impl Grouper {
 
 #[cfg(test)]
 mod tests {
+    use std::collections::HashMap;
+
     use super::*;
 
     fn grouper(window_rotations: u32) -> Grouper {

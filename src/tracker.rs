@@ -17,14 +17,14 @@
 //! Mahalanobis distance of the innovation; a run of gated-out fixes restarts the
 //! track from the newest (the vessel did something the model did not expect).
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::VecDeque;
 use std::sync::Arc;
 
 use nalgebra::{Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
 
 use crate::config::TrackingConfig;
 use crate::deadline::Deadlines;
-use crate::model::{EmitterId, NS_PER_S};
+use crate::model::{EmitterId, FastMap, NS_PER_S};
 use crate::pipeline::Fix;
 use crate::solver::geometry::{bearing, drms, ellipse95, Ellipse};
 
@@ -295,7 +295,7 @@ struct Slot {
 pub struct Tracker {
     config: TrackingConfig,
     /// Boxed, as the grouper's states are (`sweep::Grouper`).
-    tracks: HashMap<EmitterId, Box<Slot>>,
+    tracks: FastMap<EmitterId, Box<Slot>>,
     /// Expiry instants. `updated_at_ns` (process time) moves later but for the
     /// receive instants of hits from two ingest tasks out of order: such a
     /// track goes at most that much late.
@@ -307,7 +307,7 @@ impl Tracker {
     pub fn new(config: TrackingConfig) -> Self {
         Self {
             config,
-            tracks: HashMap::new(),
+            tracks: FastMap::default(),
             deadlines: Deadlines::default(),
         }
     }

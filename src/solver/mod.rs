@@ -11,6 +11,7 @@ pub mod atan;
 pub mod fisher;
 pub mod geometry;
 pub mod paper;
+pub mod spd;
 pub mod wls;
 
 use std::f64::consts::TAU;

@@ -16,9 +16,10 @@
 
 use std::f64::consts::TAU;
 
-use nalgebra::{Cholesky, Matrix2, SMatrix, SVector, Vector2};
+use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
 use super::geometry::bearing;
+use super::spd::Cholesky;
 use super::{
     bearing_error_scale_m, check_limits, distinct_sensors, drms, paper, period_from_window,
     FitMotion, Hint, Observation, RatePrior, Solution, SolveError, Window,
@@ -429,24 +430,6 @@ fn phase_for(obs: &[Observation], theta: &ParamVec) -> f64 {
     phase_and_cost(obs, theta).0
 }
 
-/// The normal equations of `model` cut out of a superset's: rows and columns of
-/// the parameters the model holds fixed become the identity.
-fn restrict(normal: &ParamMat, rhs: &ParamVec, active: [bool; NP]) -> (ParamMat, ParamVec) {
-    let mut n = *normal;
-    let mut r = *rhs;
-    for a in 0..NP {
-        if !active[a] {
-            for b in 0..NP {
-                n[(a, b)] = 0.0;
-                n[(b, a)] = 0.0;
-            }
-            n[(a, a)] = 1.0;
-            r[a] = 0.0;
-        }
-    }
-    (n, r)
-}
-
 /// Levenberg–Marquardt from `theta`. When `score_for` names a richer model, the
 /// fit also returns Rao's score statistic for its extra parameters at the
 /// solution, from the same passes over the hits.
@@ -465,33 +448,27 @@ fn fit(
         Some(pass) if excluded.is_empty() && pass.theta == theta => pass.normal(model, accumulate),
         _ => evaluate_with(obs, excluded, &theta, model, accumulate),
     };
-    let (mut normal, mut rhs) = restrict(&sup_normal, &sup_rhs, active);
+    // The factor reads only the model's own rows of the superset's normal
+    // equations, and the step is zero on the others.
     let mut lambda = 0.0_f64;
     let mut iterations = 0;
     let mut converged = false;
-    // The factor of `normal` itself, when the iteration ends on it.
-    let mut final_factor = None;
+    let mut chol = Cholesky::default();
+    // Whether `chol` is the undamped normal matrix's, when the iteration ends on it.
+    let mut factored_normal = false;
     // When the iteration ends on a step taken without another pass, the
     // normal equations are those from before it: the step's predicted decrease.
     let mut untaken_decrease = 0.0;
     while iterations < MAX_ITERATIONS {
         iterations += 1;
-        let mut a = normal;
-        if lambda > 0.0 {
-            for i in 0..NP {
-                if active[i] {
-                    a[(i, i)] *= 1.0 + lambda;
-                }
-            }
-        }
-        let Some(chol) = Cholesky::new(a) else {
+        if !chol.factor(&sup_normal, &active, lambda) {
             if lambda == 0.0 {
                 lambda = 1e-9;
                 continue;
             }
             return Err(SolveError::DegenerateGeometry { hdop: f64::MAX });
-        };
-        let delta = chol.solve(&rhs);
+        }
+        let delta = chol.solve(&sup_rhs);
         let mut candidate = theta + delta;
         candidate[ITN] = wrap_near_zero(candidate[ITN], candidate[IP]);
         if active[IR] && model.rate_prior.is_some() && candidate[IR].abs() > MAX_TURN_RATE_RAD_S {
@@ -505,7 +482,7 @@ fn fit(
         }
         let step_m = delta[IX].hypot(delta[IY]);
         // Gauss–Newton's predicted decrease of the cost (chi-square units).
-        let predicted_decrease = delta.dot(&rhs);
+        let predicted_decrease = delta.dot(&sup_rhs);
         if lambda == 0.0 && predicted_decrease.abs() < COST_TOLERANCE {
             // The step moves the fit by under COST_TOLERANCE: take it without
             // another pass (the normal matrix is the same to that order).
@@ -513,8 +490,8 @@ fn fit(
             cost = (cost - predicted_decrease).max(0.0);
             untaken_decrease = predicted_decrease;
             converged = true;
-            // Undamped, so `a` was `normal`: its factor gives the covariance.
-            final_factor = Some(chol);
+            // Undamped: the factor gives the covariance.
+            factored_normal = true;
             break;
         }
         let (c2, n2, r2) = evaluate_with(obs, excluded, &candidate, model, accumulate);
@@ -523,7 +500,6 @@ fn fit(
             cost = c2;
             sup_normal = n2;
             sup_rhs = r2;
-            (normal, rhs) = restrict(&sup_normal, &sup_rhs, active);
             lambda = if lambda > 1e-6 { lambda * 0.1 } else { 0.0 };
             if step_m < POSITION_TOLERANCE_M {
                 converged = true;
@@ -545,31 +521,21 @@ fn fit(
         return Err(SolveError::NoConvergence { iterations });
     }
     // Inactive parameters come out with zero variance.
-    let mut cov = final_factor
-        .or_else(|| Cholesky::new(normal))
-        .map(|c| spd_inverse(&c))
-        .ok_or(SolveError::DegenerateGeometry { hdop: f64::MAX })?;
-    for (i, on) in active.iter().enumerate() {
-        if !on {
-            cov[(i, i)] = 0.0;
-        }
+    if !factored_normal && !chol.factor(&sup_normal, &active, 0.0) {
+        return Err(SolveError::DegenerateGeometry { hdop: f64::MAX });
     }
+    let cov = chol.inverse();
     let score = score_for.map(|_| {
         // The quadratic form of the superset's gradient is the model's own
         // parameters' part plus the extra parameters' pull once the model's are
         // fitted (the partitioned inverse). At the model's optimum the first is
         // ~0; when the last step was taken without a pass, the normal equations
         // are from before it, and the first is that step's predicted decrease.
-        let (n, r) = (sup_normal, sup_rhs);
-        let mut n = n;
-        for a in 0..NP {
-            if !accumulate[a] {
-                n[(a, a)] = 1.0;
-            }
+        if chol.factor(&sup_normal, &accumulate, 0.0) {
+            (sup_rhs.dot(&chol.solve(&sup_rhs)) - untaken_decrease).max(0.0)
+        } else {
+            f64::INFINITY
         }
-        Cholesky::new(n).map_or(f64::INFINITY, |c| {
-            (r.dot(&c.solve(&r)) - untaken_decrease).max(0.0)
-        })
     });
     Ok(Fit {
         theta,
@@ -578,40 +544,6 @@ fn fit(
         iterations,
         score,
     })
-}
-
-/// The inverse of the matrix that `chol` factors as `L L^T`, formed as
-/// `L^-T L^-1` from the triangle (LAPACK's `potri`): a third of the
-/// arithmetic of solving against the identity's columns, which nalgebra's
-/// `Cholesky::inverse` does.
-#[allow(clippy::needless_range_loop)] // index loops over the triangle
-fn spd_inverse(chol: &Cholesky<f64, nalgebra::Const<NP>>) -> ParamMat {
-    let l = chol.l_dirty();
-    // `m = L^-1`, lower triangular, by forward substitution column by column.
-    let mut m = [[0.0; NP]; NP];
-    let inv_diag: [f64; NP] = std::array::from_fn(|i| 1.0 / l[(i, i)]);
-    for j in 0..NP {
-        m[j][j] = inv_diag[j];
-        for i in j + 1..NP {
-            let mut s = 0.0;
-            for k in j..i {
-                s += l[(i, k)] * m[k][j];
-            }
-            m[i][j] = -s * inv_diag[i];
-        }
-    }
-    let mut inv = ParamMat::zeros();
-    for a in 0..NP {
-        for b in 0..=a {
-            let mut s = 0.0;
-            for k in a..NP {
-                s += m[k][a] * m[k][b];
-            }
-            inv[(a, b)] = s;
-            inv[(b, a)] = s;
-        }
-    }
-    inv
 }
 
 /// `theta` with the motion the model does not estimate set to none: a fit holds
@@ -1075,7 +1007,7 @@ fn obs_exceed(obs: &[Observation], model: Model) -> bool {
 fn velocity_score(obs: &[Observation], excluded: &[usize], fit: &Fit, cv: Model) -> f64 {
     fit.score.unwrap_or_else(|| {
         let (_, normal, rhs) = evaluate(obs, excluded, &fit.theta, cv);
-        Cholesky::new(normal).map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
+        Cholesky::new(&normal, &cv.active()).map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
     })
 }
 
@@ -1598,7 +1530,7 @@ pub fn crlb(
     let mut theta = start_theta(position_m, velocity_mps, period_s);
     theta[ITN] = phase_for(obs, &theta);
     let (_, normal, _) = evaluate(obs, &[], &theta, model);
-    let inv = spd_inverse(&Cholesky::new(normal)?);
+    let inv = Cholesky::new(&normal, &model.active())?.inverse();
     let block = inv.fixed_view::<2, 2>(IX, IX).into_owned();
     block.iter().all(|x| x.is_finite()).then_some(block)
 }
@@ -1673,45 +1605,6 @@ mod tests {
         };
         assert_eq!(start_for(theta, turn, 2.4), theta);
         assert_eq!(start_for(theta, estimated, 2.4), theta);
-    }
-
-    #[test]
-    fn the_covariance_from_the_factor_is_the_inverse_of_the_normal_matrix() {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        for _ in 0..200 {
-            // A normal matrix as the fit builds it: J^T J of a dozen rows with
-            // columns of very different scales, identity rows for unused ones.
-            let scale: [f64; NP] = [1e4, 1e4, 1e3, 1e3, 1.0, 1e2, 1e1];
-            let mut n = ParamMat::zeros();
-            for _ in 0..12 {
-                let g = ParamVec::from_fn(|a, _| scale[a] * rng.random_range(-1.0..1.0));
-                n += g * g.transpose();
-            }
-            if rng.random_bool(0.5) {
-                for b in 0..NP {
-                    n[(IR, b)] = 0.0;
-                    n[(b, IR)] = 0.0;
-                }
-                n[(IR, IR)] = 1.0;
-            }
-            let chol = Cholesky::new(n).expect("positive definite");
-            let ours = spd_inverse(&chol);
-            let theirs = chol.inverse();
-            for a in 0..NP {
-                for b in 0..NP {
-                    let tol = 1e-9 * (theirs[(a, a)] * theirs[(b, b)]).sqrt();
-                    assert!(
-                        (ours[(a, b)] - theirs[(a, b)]).abs() <= tol,
-                        "({a}, {b}): {} against {}",
-                        ours[(a, b)],
-                        theirs[(a, b)]
-                    );
-                }
-            }
-            let residual = (n * ours - ParamMat::identity()).abs().max();
-            assert!(residual < 1e-6, "N N^-1 - I reaches {residual}");
-        }
     }
 
     /// `obs` of a steady window (`evaluate::steady_window`) as the solver sees it
@@ -1901,7 +1794,11 @@ mod tests {
         let f = fit(&obs, &[], start, still, Some(cv), None).expect("fit");
         assert_eq!(f.iterations, 1, "it ends on the first step");
         let (_, n, r) = evaluate_with(&obs, &[], &f.theta, still, cv.active());
-        let at_solution = r.dot(&Cholesky::new(n).expect("positive definite").solve(&r));
+        let at_solution = r.dot(
+            &Cholesky::new(&n, &cv.active())
+                .expect("positive definite")
+                .solve(&r),
+        );
         let score = f.score.expect("a score");
         assert!(
             (score - at_solution).abs() < 3e-5,

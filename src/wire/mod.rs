@@ -5,12 +5,13 @@
 //! the sensor id against the network, so an accepted hit is valid by construction.
 
 use std::borrow::Cow;
-use std::collections::HashMap;
 
 use serde::Deserialize;
 
 use crate::config::Network;
-use crate::model::{EmitterId, Hit};
+use crate::model::{EmitterId, FastMap, Hit};
+
+mod scan;
 
 /// Longest accepted hit line, bytes; a real one is under 120.
 pub const MAX_LINE_BYTES: usize = 1024;
@@ -48,7 +49,7 @@ impl WireError {
     }
 }
 
-#[derive(Deserialize)]
+#[derive(Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct WireHit<'a> {
     #[serde(borrow)]
@@ -66,7 +67,7 @@ struct WireHit<'a> {
 /// path allocates once per emitter, not once per hit.
 #[derive(Debug, Default)]
 pub struct Decoder {
-    emitters: HashMap<Box<str>, EmitterId>,
+    emitters: FastMap<Box<str>, EmitterId>,
 }
 
 /// Interned emitter ids kept at most; past this the table is cleared (ids are
@@ -88,8 +89,10 @@ impl Decoder {
             });
         }
         let text = std::str::from_utf8(line).map_err(|_| WireError::NotUtf8)?;
-        let raw: WireHit<'_> =
-            serde_json::from_str(text).map_err(|e| WireError::Malformed(e.to_string()))?;
+        let raw: WireHit<'_> = match scan::scan(text) {
+            Some(raw) => raw,
+            None => serde_json::from_str(text).map_err(|e| WireError::Malformed(e.to_string()))?,
+        };
         let sensor = network
             .index_of(&raw.sensor)
             .ok_or_else(|| WireError::UnknownSensor(raw.sensor.clone().into_owned()))?;

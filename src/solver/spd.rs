@@ -1,0 +1,327 @@
+//! Cholesky factorisation of a symmetric positive-definite matrix over a subset
+//! of its rows and columns (pure): the least-squares solver's normal matrices
+//! hold every parameter of the most general model, and a fit estimates only some
+//! of them (four of seven for a vessel that holds still).
+//!
+//! nalgebra's `Cholesky` over the whole matrix, with the parameters a fit holds
+//! fixed as identity rows, gave the same numbers (the factor's entries on the
+//! active rows are computed by the same operations, here in the same order) at
+//! about twice the instructions: its generic column views cost more than the
+//! arithmetic at these sizes, and it factors the identity rows too
+//! (docs/performance.md, tenth session). A test checks this one against it.
+
+use nalgebra::{SMatrix, SVector};
+
+/// Most parameters a factor takes: the solver's most general model has seven.
+pub const MAX_PARAMETERS: usize = 7;
+
+/// `$kernel::<N, M>(args)` for `M = $n`: each size a kernel of its own with
+/// constant bounds, whose small arrays the compiler unrolls into registers.
+/// (With the size left at run time the kernels took more instructions than
+/// nalgebra's.)
+macro_rules! for_size {
+    ($n:expr, $kernel:ident($($arg:expr),*)) => {
+        match $n {
+            0 => $kernel::<N, 0>($($arg),*),
+            1 => $kernel::<N, 1>($($arg),*),
+            2 => $kernel::<N, 2>($($arg),*),
+            3 => $kernel::<N, 3>($($arg),*),
+            4 => $kernel::<N, 4>($($arg),*),
+            5 => $kernel::<N, 5>($($arg),*),
+            6 => $kernel::<N, 6>($($arg),*),
+            7 => $kernel::<N, 7>($($arg),*),
+            _ => unreachable!("at most MAX_PARAMETERS parameters"),
+        }
+    };
+}
+
+/// The lower factor `L` of `A = L L^T`, `A` cut down to the active parameters.
+#[derive(Debug, Clone, Copy)]
+pub struct Cholesky<const N: usize> {
+    /// `l[i][j]`, `j <= i < n`, over the active parameters in their order.
+    l: [[f64; N]; N],
+    /// The active parameters' indices into the whole vector: the first `n`.
+    index: [usize; N],
+    n: usize,
+}
+
+impl<const N: usize> Default for Cholesky<N> {
+    /// The factor of no parameters.
+    fn default() -> Self {
+        Self {
+            l: [[0.0; N]; N],
+            index: [0; N],
+            n: 0,
+        }
+    }
+}
+
+impl<const N: usize> Cholesky<N> {
+    /// Factors the rows and columns of `a` that `active` marks (the rest of `a`
+    /// is not read). `None` unless that part is positive definite (a zero, a
+    /// negative or a NaN pivot).
+    #[must_use]
+    pub fn new(a: &SMatrix<f64, N, N>, active: &[bool; N]) -> Option<Self> {
+        let mut c = Self::default();
+        c.factor(a, active, 0.0).then_some(c)
+    }
+
+    /// Factors `a` as [`Cholesky::new`] does, with its diagonal scaled by
+    /// `1 + damping` (Levenberg–Marquardt's), in place: the solver refactors
+    /// in every iteration, and moving the factor about cost more than the
+    /// factoring. Whether the factor exists; if not, `self` holds none.
+    pub fn factor(&mut self, a: &SMatrix<f64, N, N>, active: &[bool; N], damping: f64) -> bool {
+        const { assert!(N <= MAX_PARAMETERS) };
+        let mut n = 0;
+        for (i, _) in active.iter().enumerate().filter(|(_, on)| **on) {
+            self.index[n] = i;
+            n += 1;
+        }
+        self.n = n;
+        let positive = for_size!(n, factor(a, &self.index, 1.0 + damping, &mut self.l));
+        if !positive {
+            self.n = 0;
+        }
+        positive
+    }
+
+    /// `x` with `A x = b` on the active parameters; the others come out zero
+    /// (and their entries of `b` are not read).
+    #[must_use]
+    pub fn solve(&self, b: &SVector<f64, N>) -> SVector<f64, N> {
+        let mut x = SVector::zeros();
+        for_size!(self.n, substitute(&self.l, &self.index, b, &mut x));
+        x
+    }
+
+    /// The inverse of `A` on the active parameters, zero elsewhere: formed as
+    /// `L^-T L^-1` from the triangle (LAPACK's `potri`), a third of the
+    /// arithmetic of solving against the identity's columns.
+    #[must_use]
+    pub fn inverse(&self) -> SMatrix<f64, N, N> {
+        let mut inv = SMatrix::zeros();
+        for_size!(self.n, invert(&self.l, &self.index, &mut inv));
+        inv
+    }
+}
+
+/// Factors the `M` active rows and columns of `a` (at `index`), its diagonal
+/// times `diagonal_scale`, into `out`; whether every pivot was positive.
+#[allow(clippy::needless_range_loop)] // index loops over the triangle
+fn factor<const N: usize, const M: usize>(
+    a: &SMatrix<f64, N, N>,
+    index: &[usize; N],
+    diagonal_scale: f64,
+    out: &mut [[f64; N]; N],
+) -> bool {
+    let mut l = [[0.0; M]; M];
+    for j in 0..M {
+        l[j][j] = a[(index[j], index[j])] * diagonal_scale;
+        for i in j + 1..M {
+            l[i][j] = a[(index[i], index[j])];
+        }
+    }
+    // Column by column, each less its earlier columns, as nalgebra does.
+    for j in 0..M {
+        for k in 0..j {
+            let f = l[j][k];
+            for i in j..M {
+                l[i][j] -= f * l[i][k];
+            }
+        }
+        let pivot = l[j][j];
+        if !(pivot > 0.0) {
+            return false;
+        }
+        let d = pivot.sqrt();
+        l[j][j] = d;
+        for i in j + 1..M {
+            l[i][j] /= d;
+        }
+    }
+    for j in 0..M {
+        for i in j..M {
+            out[i][j] = l[i][j];
+        }
+    }
+    true
+}
+
+/// `x` (at `index`) from `L L^T x = b` over the first `M` parameters.
+fn substitute<const N: usize, const M: usize>(
+    l: &[[f64; N]; N],
+    index: &[usize; N],
+    b: &SVector<f64, N>,
+    x: &mut SVector<f64, N>,
+) {
+    let mut y = [0.0; M];
+    for i in 0..M {
+        y[i] = b[index[i]];
+    }
+    // L y' = y, then L^T x = y'.
+    for i in 0..M {
+        let c = y[i] / l[i][i];
+        y[i] = c;
+        for r in i + 1..M {
+            y[r] -= c * l[r][i];
+        }
+    }
+    for i in (0..M).rev() {
+        let mut dot = 0.0;
+        for r in i + 1..M {
+            dot += l[r][i] * y[r];
+        }
+        y[i] = (y[i] - dot) / l[i][i];
+    }
+    for i in 0..M {
+        x[index[i]] = y[i];
+    }
+}
+
+/// `(L L^T)^-1` over the first `M` parameters into `inv` (at `index`).
+#[allow(clippy::needless_range_loop)] // index loops over the triangle
+fn invert<const N: usize, const M: usize>(
+    l: &[[f64; N]; N],
+    index: &[usize; N],
+    inv: &mut SMatrix<f64, N, N>,
+) {
+    // `w = L^-1`, lower triangular, by forward substitution column by column.
+    let mut w = [[0.0; M]; M];
+    let mut inv_diag = [0.0; M];
+    for i in 0..M {
+        inv_diag[i] = 1.0 / l[i][i];
+    }
+    for j in 0..M {
+        w[j][j] = inv_diag[j];
+        for i in j + 1..M {
+            let mut s = 0.0;
+            for k in j..i {
+                s += l[i][k] * w[k][j];
+            }
+            w[i][j] = -s * inv_diag[i];
+        }
+    }
+    for a in 0..M {
+        for b in 0..=a {
+            let mut s = 0.0;
+            for k in a..M {
+                s += w[k][a] * w[k][b];
+            }
+            let (ia, ib) = (index[a], index[b]);
+            inv[(ia, ib)] = s;
+            inv[(ib, ia)] = s;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::SMatrix;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    const N: usize = 7;
+
+    /// A random positive-definite matrix of badly scaled parameters (as the
+    /// solver's are: metres, m/s, seconds), with the inactive parameters'
+    /// rows and columns set to the identity as the solver sets them.
+    fn normal_matrix(rng: &mut ChaCha8Rng, active: &[bool; N]) -> SMatrix<f64, N, N> {
+        let scale: [f64; N] = [1e4, 1e4, 1e3, 1e3, 1.0, 1e2, 1e1];
+        let mut n = SMatrix::<f64, N, N>::zeros();
+        for _ in 0..12 {
+            let g = SVector::<f64, N>::from_fn(|a, _| scale[a] * rng.random_range(-1.0..1.0));
+            n += g * g.transpose();
+        }
+        for a in (0..N).filter(|a| !active[*a]) {
+            for b in 0..N {
+                n[(a, b)] = 0.0;
+                n[(b, a)] = 0.0;
+            }
+            n[(a, a)] = 1.0;
+        }
+        n
+    }
+
+    fn close(ours: f64, theirs: f64, scale: f64) -> bool {
+        (ours - theirs).abs() <= 1e-9 * scale
+    }
+
+    #[test]
+    fn factor_solve_and_inverse_agree_with_nalgebras_on_the_active_parameters() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for case in 0..500 {
+            let active: [bool; N] = std::array::from_fn(|_| rng.random_bool(0.7));
+            let a = normal_matrix(&mut rng, &active);
+            let b = SVector::<f64, N>::from_fn(|i, _| {
+                if active[i] {
+                    rng.random_range(-1.0..1.0)
+                } else {
+                    0.0
+                }
+            });
+            let theirs = nalgebra::Cholesky::new(a).expect("positive definite");
+            let ours = Cholesky::new(&a, &active).expect("positive definite");
+            let (x_ours, x_theirs) = (ours.solve(&b), theirs.solve(&b));
+            let (inv_ours, inv_theirs) = (ours.inverse(), theirs.inverse());
+            let mut identity_on_active = SMatrix::<f64, N, N>::zeros();
+            for i in (0..N).filter(|i| active[*i]) {
+                identity_on_active[(i, i)] = 1.0;
+            }
+            let residual = (a * inv_ours - identity_on_active).abs().max();
+            assert!(
+                residual < 1e-6,
+                "case {case}: A A^-1 - I reaches {residual}"
+            );
+            for i in 0..N {
+                let sd_i = inv_theirs[(i, i)].sqrt();
+                let want = if active[i] { x_theirs[i] } else { 0.0 };
+                let scale = sd_i * b.norm() * 1e3;
+                assert!(close(x_ours[i], want, scale), "case {case}, x[{i}]");
+                for j in 0..N {
+                    let want = if active[i] && active[j] {
+                        inv_theirs[(i, j)]
+                    } else {
+                        0.0
+                    };
+                    let scale = sd_i * inv_theirs[(j, j)].sqrt();
+                    assert!(
+                        close(inv_ours[(i, j)], want, scale),
+                        "case {case}, inverse ({i}, {j}): {} against {want}",
+                        inv_ours[(i, j)]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_matrix_that_is_not_positive_definite_on_the_active_parameters_has_no_factor() {
+        let mut a = SMatrix::<f64, 3, 3>::identity();
+        a[(1, 1)] = -1.0;
+        assert!(Cholesky::new(&a, &[true, true, true]).is_none());
+        assert!(
+            Cholesky::new(&a, &[true, false, true]).is_some(),
+            "row 1 is not read"
+        );
+        a[(0, 0)] = 0.0;
+        assert!(Cholesky::new(&a, &[true, false, true]).is_none());
+        a[(0, 0)] = f64::NAN;
+        assert!(Cholesky::new(&a, &[true, false, false]).is_none());
+        // Singular: the second row is twice the first.
+        let s = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 4.0);
+        assert!(Cholesky::new(&s, &[true, true]).is_none());
+    }
+
+    #[test]
+    fn no_active_parameter_gives_a_zero_solution_and_inverse() {
+        let a = SMatrix::<f64, 2, 2>::identity();
+        let c = Cholesky::new(&a, &[false, false]).expect("empty factor");
+        assert_eq!(
+            c.solve(&SVector::from([1.0, 2.0])),
+            SVector::<f64, 2>::zeros()
+        );
+        assert_eq!(c.inverse(), SMatrix::<f64, 2, 2>::zeros());
+    }
+}

@@ -1,0 +1,259 @@
+//! The hit line in the shape MRDs and `beamfix simulate` send it, read without
+//! serde (pure): `{"sensor":"R1","emitter":"E-244690000","t_ns":1696328102123456789}`,
+//! the fields in any order, `seq` optional, no whitespace, no escapes.
+//!
+//! serde_json stays the authority on the format. [`scan`] takes only lines it
+//! reads exactly as serde_json reads them and returns `None` for anything else
+//! (whitespace, an escape, `rssi_dbm`, `null`, a negative or malformed number, a
+//! repeated or unknown field), which the decoder then hands to serde_json, errors
+//! and all. It costs about a fifth of serde_json's derive on the same line, whose
+//! decoding was a sixteenth of `locate`'s instructions (docs/performance.md,
+//! tenth session). The tests check that whatever it takes, serde_json reads the
+//! same from.
+
+use std::borrow::Cow;
+
+use super::WireHit;
+
+/// The hit of `line`, or `None` when the line is not in the plain shape.
+pub(super) fn scan(line: &str) -> Option<WireHit<'_>> {
+    let mut s = Scanner { text: line, at: 0 };
+    s.byte(b'{')?;
+    let (mut sensor, mut emitter, mut t_ns, mut seq) = (None, None, None, None);
+    loop {
+        let key = s.string()?;
+        s.byte(b':')?;
+        match key {
+            "sensor" if sensor.is_none() => sensor = Some(s.string()?),
+            "emitter" if emitter.is_none() => emitter = Some(s.string()?),
+            "t_ns" if t_ns.is_none() => t_ns = Some(i64::try_from(s.natural()?).ok()?),
+            "seq" if seq.is_none() => seq = Some(s.natural()?),
+            _ => return None,
+        }
+        match s.next()? {
+            b',' => {}
+            b'}' => break,
+            _ => return None,
+        }
+    }
+    if s.at != line.len() {
+        return None;
+    }
+    Some(WireHit {
+        sensor: Cow::Borrowed(sensor?),
+        emitter: Cow::Borrowed(emitter?),
+        t_ns: t_ns?,
+        seq,
+        rssi_dbm: None,
+    })
+}
+
+struct Scanner<'a> {
+    text: &'a str,
+    /// Byte offset of the next byte to read.
+    at: usize,
+}
+
+impl<'a> Scanner<'a> {
+    fn next(&mut self) -> Option<u8> {
+        let b = *self.text.as_bytes().get(self.at)?;
+        self.at += 1;
+        Some(b)
+    }
+
+    fn byte(&mut self, want: u8) -> Option<()> {
+        (self.next()? == want).then_some(())
+    }
+
+    /// A string without escapes or control characters (which serde_json would
+    /// either unescape or reject), as the text between its quotes.
+    fn string(&mut self) -> Option<&'a str> {
+        self.byte(b'"')?;
+        let start = self.at;
+        loop {
+            match self.next()? {
+                b'"' => break,
+                b'\\' | 0..=0x1f => return None,
+                _ => {}
+            }
+        }
+        // Both ends are at ASCII quotes, so on character boundaries.
+        self.text.get(start..self.at - 1)
+    }
+
+    /// A non-negative integer as JSON writes one (no leading zero, no fraction,
+    /// no exponent), that fits a `u64`.
+    fn natural(&mut self) -> Option<u64> {
+        let bytes = self.text.as_bytes();
+        let start = self.at;
+        let mut v: u64 = 0;
+        while let Some(d) = bytes.get(self.at).filter(|b| b.is_ascii_digit()) {
+            v = v.checked_mul(10)?.checked_add(u64::from(d - b'0'))?;
+            self.at += 1;
+        }
+        let digits = self.at - start;
+        let leading_zero = digits > 1 && bytes[start] == b'0';
+        (digits > 0 && !leading_zero).then_some(v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    fn serde(line: &str) -> Result<WireHit<'_>, serde_json::Error> {
+        serde_json::from_str(line)
+    }
+
+    fn assert_taken_as_serde_reads_it(line: &str) {
+        let scanned = scan(line).unwrap_or_else(|| panic!("not scanned: {line}"));
+        assert_eq!(
+            Ok(scanned),
+            serde(line).map_err(|e| e.to_string()),
+            "{line}"
+        );
+    }
+
+    fn assert_agrees_with_serde(line: &str) {
+        if let Some(scanned) = scan(line) {
+            let read = serde(line).unwrap_or_else(|e| panic!("serde rejects {line}: {e}"));
+            assert_eq!(scanned, read, "{line}");
+        }
+    }
+
+    #[test]
+    fn the_documented_and_the_simulators_lines_are_scanned_as_serde_reads_them() {
+        for line in [
+            r#"{"sensor":"R1","emitter":"E-244690000","t_ns":1696328102123456789}"#,
+            r#"{"sensor":"R1","emitter":"E-244690000","t_ns":1696328102123456789,"seq":7}"#,
+            r#"{"t_ns":0,"seq":18446744073709551615,"emitter":"É-1","sensor":""}"#,
+            r#"{"emitter":"E/1","sensor":"R 1","t_ns":9223372036854775807}"#,
+        ] {
+            assert_taken_as_serde_reads_it(line);
+        }
+    }
+
+    #[test]
+    fn lines_outside_the_plain_shape_are_left_to_serde() {
+        for line in [
+            r#"{"sensor":"R1","emitter":"E","t_ns":1,"rssi_dbm":-61.5}"#,
+            r#"{ "sensor":"R1","emitter":"E","t_ns":1}"#,
+            r#"{"sensor":"R\"1","emitter":"E","t_ns":1}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":-1}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":01}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":1.0}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":1e3}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":9223372036854775808}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":1,"seq":null}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":1,"seq":18446744073709551616}"#,
+            r#"{"sensor":"R1","sensor":"R2","emitter":"E","t_ns":1}"#,
+            r#"{"sensor":"R1","emitter":"E"}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":1,"x":2}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":1} "#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":1,}"#,
+            "{\"sensor\":\"R\t1\",\"emitter\":\"E\",\"t_ns\":1}",
+            r#"{"sensor":"R1","emitter":"E","t_ns":1"#,
+            "",
+        ] {
+            assert_eq!(scan(line), None, "{line}");
+        }
+    }
+
+    /// Pieces of hit lines, right and wrong, for the property below.
+    fn fragment() -> impl Strategy<Value = &'static str> {
+        prop::sample::select(vec![
+            "{",
+            "}",
+            ",",
+            ":",
+            "\"",
+            "\"sensor\"",
+            "\"emitter\"",
+            "\"t_ns\"",
+            "\"seq\"",
+            "\"rssi_dbm\"",
+            "\"R1\"",
+            "\"E-1\"",
+            "\"\"",
+            "\"a\\\"b\"",
+            "\"\\u00e9\"",
+            "0",
+            "00",
+            "7",
+            "-3",
+            "1.5",
+            "2e3",
+            "1696328102123456789",
+            "9223372036854775807",
+            "9223372036854775808",
+            "18446744073709551616",
+            "null",
+            "true",
+            " ",
+            "\t",
+            "é",
+            "\u{1}",
+        ])
+    }
+
+    /// A JSON string: plain text as it is, or any text as serde_json writes it
+    /// (escapes and all).
+    fn json_string() -> impl Strategy<Value = String> {
+        prop_oneof![
+            "[A-Za-z0-9_\\- ]{0,8}".prop_map(|s| format!("\"{s}\"")),
+            any::<String>().prop_map(|s| serde_json::to_string(&s).expect("a string")),
+        ]
+    }
+
+    /// A JSON number or other value, right for `t_ns` and `seq` or not.
+    fn json_number() -> impl Strategy<Value = String> {
+        prop_oneof![
+            any::<i64>().prop_map(|v| v.to_string()),
+            any::<u64>().prop_map(|v| v.to_string()),
+            "0[0-9]{1,3}",
+            "-?[0-9]{1,3}\\.[0-9]{1,3}",
+            "[0-9]{1,3}[eE][0-9]",
+            "-0",
+            "null",
+            Just("18446744073709551616".to_owned()),
+        ]
+    }
+
+    /// One field of a hit line, with a value right or wrong for it.
+    fn field() -> impl Strategy<Value = String> {
+        let key = prop::sample::select(vec!["sensor", "emitter", "t_ns", "seq", "rssi_dbm", "x"]);
+        let value = prop_oneof![json_string(), json_number()];
+        (key, value).prop_map(|(k, v)| format!("\"{k}\":{v}"))
+    }
+
+    proptest! {
+        #[test]
+        fn whatever_is_scanned_serde_reads_the_same(parts in prop::collection::vec(fragment(), 0..16)) {
+            assert_agrees_with_serde(&parts.concat());
+        }
+
+        #[test]
+        fn lines_of_real_fields_in_any_order_are_scanned_as_serde_reads_them(
+            fields in (
+                json_string(),
+                json_string(),
+                json_number(),
+                prop::collection::vec(field(), 0..3),
+            )
+                .prop_map(|(sensor, emitter, t_ns, extra)| {
+                    let mut fields = vec![
+                        format!("\"sensor\":{sensor}"),
+                        format!("\"emitter\":{emitter}"),
+                        format!("\"t_ns\":{t_ns}"),
+                    ];
+                    fields.extend(extra);
+                    fields
+                })
+                .prop_shuffle(),
+        ) {
+            assert_agrees_with_serde(&format!("{{{}}}", fields.join(",")));
+        }
+    }
+}
