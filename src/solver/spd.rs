@@ -3,12 +3,13 @@
 //! hold every parameter of the most general model, and a fit estimates only some
 //! of them (four of seven for a vessel that holds still).
 //!
-//! nalgebra's `Cholesky` over the whole matrix, with the parameters a fit holds
-//! fixed as identity rows, gave the same numbers (the factor's entries on the
-//! active rows are computed by the same operations, here in the same order) at
-//! about twice the instructions: its generic column views cost more than the
-//! arithmetic at these sizes, and it factors the identity rows too
-//! (docs/performance.md, tenth session). A test checks this one against it.
+//! The factor and its solutions are to the bit those of nalgebra's `Cholesky`
+//! over the whole matrix with the parameters a fit holds fixed as identity
+//! rows, which the solver used before: each entry is computed by the same
+//! operations in the same order (a test checks it). This one skips the
+//! identity rows and has a kernel of constant size for each size, which took
+//! 2.0 % off `locate`'s instructions (docs/performance.md, tenth session). The
+//! inverse is formed as the solver formed it before, from the triangle.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -20,24 +21,25 @@ pub const MAX_PARAMETERS: usize = 7;
 /// (With the size left at run time the kernels took more instructions than
 /// nalgebra's.)
 macro_rules! for_size {
-    ($n:expr, $kernel:ident($($arg:expr),*)) => {
+    ($n:expr, $kernel:ident::<$N:ident>($($arg:expr),*)) => {{
+        const { assert!(MAX_PARAMETERS == 7, "one arm per size up to MAX_PARAMETERS") };
         match $n {
-            0 => $kernel::<N, 0>($($arg),*),
-            1 => $kernel::<N, 1>($($arg),*),
-            2 => $kernel::<N, 2>($($arg),*),
-            3 => $kernel::<N, 3>($($arg),*),
-            4 => $kernel::<N, 4>($($arg),*),
-            5 => $kernel::<N, 5>($($arg),*),
-            6 => $kernel::<N, 6>($($arg),*),
-            7 => $kernel::<N, 7>($($arg),*),
+            0 => $kernel::<$N, 0>($($arg),*),
+            1 => $kernel::<$N, 1>($($arg),*),
+            2 => $kernel::<$N, 2>($($arg),*),
+            3 => $kernel::<$N, 3>($($arg),*),
+            4 => $kernel::<$N, 4>($($arg),*),
+            5 => $kernel::<$N, 5>($($arg),*),
+            6 => $kernel::<$N, 6>($($arg),*),
+            7 => $kernel::<$N, 7>($($arg),*),
             _ => unreachable!("at most MAX_PARAMETERS parameters"),
         }
-    };
+    }};
 }
 
 /// The lower factor `L` of `A = L L^T`, `A` cut down to the active parameters.
 #[derive(Debug, Clone, Copy)]
-pub struct Cholesky<const N: usize> {
+pub struct ActiveCholesky<const N: usize> {
     /// `l[i][j]`, `j <= i < n`, over the active parameters in their order.
     l: [[f64; N]; N],
     /// The active parameters' indices into the whole vector: the first `n`.
@@ -45,7 +47,7 @@ pub struct Cholesky<const N: usize> {
     n: usize,
 }
 
-impl<const N: usize> Default for Cholesky<N> {
+impl<const N: usize> Default for ActiveCholesky<N> {
     /// The factor of no parameters.
     fn default() -> Self {
         Self {
@@ -56,7 +58,7 @@ impl<const N: usize> Default for Cholesky<N> {
     }
 }
 
-impl<const N: usize> Cholesky<N> {
+impl<const N: usize> ActiveCholesky<N> {
     /// Factors the rows and columns of `a` that `active` marks (the rest of `a`
     /// is not read). `None` unless that part is positive definite (a zero, a
     /// negative or a NaN pivot).
@@ -66,10 +68,12 @@ impl<const N: usize> Cholesky<N> {
         c.factor(a, active, 0.0).then_some(c)
     }
 
-    /// Factors `a` as [`Cholesky::new`] does, with its diagonal scaled by
+    /// Factors `a` as [`ActiveCholesky::new`] does, with its diagonal scaled by
     /// `1 + damping` (Levenberg–Marquardt's), in place: the solver refactors
     /// in every iteration, and moving the factor about cost more than the
-    /// factoring. Whether the factor exists; if not, `self` holds none.
+    /// factoring. Whether the factor exists; if not, `self` holds the factor
+    /// of no parameters (whose solutions and inverse are zero).
+    #[must_use]
     pub fn factor(&mut self, a: &SMatrix<f64, N, N>, active: &[bool; N], damping: f64) -> bool {
         const { assert!(N <= MAX_PARAMETERS) };
         let mut n = 0;
@@ -78,7 +82,10 @@ impl<const N: usize> Cholesky<N> {
             n += 1;
         }
         self.n = n;
-        let positive = for_size!(n, factor(a, &self.index, 1.0 + damping, &mut self.l));
+        let positive = for_size!(
+            n,
+            factor_kernel::<N>(a, &self.index, 1.0 + damping, &mut self.l)
+        );
         if !positive {
             self.n = 0;
         }
@@ -90,7 +97,10 @@ impl<const N: usize> Cholesky<N> {
     #[must_use]
     pub fn solve(&self, b: &SVector<f64, N>) -> SVector<f64, N> {
         let mut x = SVector::zeros();
-        for_size!(self.n, substitute(&self.l, &self.index, b, &mut x));
+        for_size!(
+            self.n,
+            substitute_kernel::<N>(&self.l, &self.index, b, &mut x)
+        );
         x
     }
 
@@ -100,7 +110,7 @@ impl<const N: usize> Cholesky<N> {
     #[must_use]
     pub fn inverse(&self) -> SMatrix<f64, N, N> {
         let mut inv = SMatrix::zeros();
-        for_size!(self.n, invert(&self.l, &self.index, &mut inv));
+        for_size!(self.n, invert_kernel::<N>(&self.l, &self.index, &mut inv));
         inv
     }
 }
@@ -108,7 +118,7 @@ impl<const N: usize> Cholesky<N> {
 /// Factors the `M` active rows and columns of `a` (at `index`), its diagonal
 /// times `diagonal_scale`, into `out`; whether every pivot was positive.
 #[allow(clippy::needless_range_loop)] // index loops over the triangle
-fn factor<const N: usize, const M: usize>(
+fn factor_kernel<const N: usize, const M: usize>(
     a: &SMatrix<f64, N, N>,
     index: &[usize; N],
     diagonal_scale: f64,
@@ -148,7 +158,7 @@ fn factor<const N: usize, const M: usize>(
 }
 
 /// `x` (at `index`) from `L L^T x = b` over the first `M` parameters.
-fn substitute<const N: usize, const M: usize>(
+fn substitute_kernel<const N: usize, const M: usize>(
     l: &[[f64; N]; N],
     index: &[usize; N],
     b: &SVector<f64, N>,
@@ -180,7 +190,7 @@ fn substitute<const N: usize, const M: usize>(
 
 /// `(L L^T)^-1` over the first `M` parameters into `inv` (at `index`).
 #[allow(clippy::needless_range_loop)] // index loops over the triangle
-fn invert<const N: usize, const M: usize>(
+fn invert_kernel<const N: usize, const M: usize>(
     l: &[[f64; N]; N],
     index: &[usize; N],
     inv: &mut SMatrix<f64, N, N>,
@@ -225,8 +235,9 @@ mod tests {
     const N: usize = 7;
 
     /// A random positive-definite matrix of badly scaled parameters (as the
-    /// solver's are: metres, m/s, seconds), with the inactive parameters'
-    /// rows and columns set to the identity as the solver sets them.
+    /// solver's are: metres, m/s, seconds), with the inactive parameters' rows
+    /// and columns the identity, as nalgebra needs them to leave the active
+    /// ones alone.
     fn normal_matrix(rng: &mut ChaCha8Rng, active: &[bool; N]) -> SMatrix<f64, N, N> {
         let scale: [f64; N] = [1e4, 1e4, 1e3, 1e3, 1.0, 1e2, 1e1];
         let mut n = SMatrix::<f64, N, N>::zeros();
@@ -244,80 +255,165 @@ mod tests {
         n
     }
 
-    fn close(ours: f64, theirs: f64, scale: f64) -> bool {
-        (ours - theirs).abs() <= 1e-9 * scale
+    /// `a` with NaN in every entry of an inactive row or column: what
+    /// [`ActiveCholesky`] must not read.
+    fn poisoned(a: &SMatrix<f64, N, N>, active: &[bool; N]) -> SMatrix<f64, N, N> {
+        SMatrix::from_fn(|i, j| {
+            if active[i] && active[j] {
+                a[(i, j)]
+            } else {
+                f64::NAN
+            }
+        })
+    }
+
+    fn random_active(rng: &mut ChaCha8Rng) -> [bool; N] {
+        std::array::from_fn(|_| rng.random_bool(0.7))
+    }
+
+    /// The right-hand side, zero on the inactive parameters (as nalgebra needs
+    /// for its identity rows to give a zero step there).
+    fn rhs(rng: &mut ChaCha8Rng, active: &[bool; N]) -> SVector<f64, N> {
+        SVector::from_fn(|i, _| {
+            if active[i] {
+                rng.random_range(-1.0..1.0)
+            } else {
+                0.0
+            }
+        })
     }
 
     #[test]
-    fn factor_solve_and_inverse_agree_with_nalgebras_on_the_active_parameters() {
+    fn factor_and_solve_are_nalgebras_to_the_bit_without_reading_the_inactive_rows() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         for case in 0..500 {
-            let active: [bool; N] = std::array::from_fn(|_| rng.random_bool(0.7));
+            let active = random_active(&mut rng);
             let a = normal_matrix(&mut rng, &active);
-            let b = SVector::<f64, N>::from_fn(|i, _| {
-                if active[i] {
-                    rng.random_range(-1.0..1.0)
-                } else {
-                    0.0
-                }
-            });
+            let b = rhs(&mut rng, &active);
             let theirs = nalgebra::Cholesky::new(a).expect("positive definite");
-            let ours = Cholesky::new(&a, &active).expect("positive definite");
-            let (x_ours, x_theirs) = (ours.solve(&b), theirs.solve(&b));
-            let (inv_ours, inv_theirs) = (ours.inverse(), theirs.inverse());
-            let mut identity_on_active = SMatrix::<f64, N, N>::zeros();
-            for i in (0..N).filter(|i| active[*i]) {
-                identity_on_active[(i, i)] = 1.0;
+            let ours = ActiveCholesky::new(&poisoned(&a, &active), &active).expect("factor");
+            let index: Vec<usize> = (0..N).filter(|i| active[*i]).collect();
+            for (r, &i) in index.iter().enumerate() {
+                for (c, &j) in index.iter().enumerate().take(r + 1) {
+                    assert_eq!(
+                        ours.l[r][c].to_bits(),
+                        theirs.l_dirty()[(i, j)].to_bits(),
+                        "case {case}, L({i}, {j})"
+                    );
+                }
             }
-            let residual = (a * inv_ours - identity_on_active).abs().max();
+            let (x_ours, x_theirs) = (ours.solve(&b), theirs.solve(&b));
+            for i in 0..N {
+                assert_eq!(
+                    x_ours[i].to_bits(),
+                    x_theirs[i].to_bits(),
+                    "case {case}, x[{i}]"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_inverse_is_nalgebras_on_the_active_parameters_and_zero_elsewhere() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for case in 0..500 {
+            let active = random_active(&mut rng);
+            let a = normal_matrix(&mut rng, &active);
+            let theirs = nalgebra::Cholesky::new(a)
+                .expect("positive definite")
+                .inverse();
+            let ours = ActiveCholesky::new(&poisoned(&a, &active), &active)
+                .expect("factor")
+                .inverse();
+            for i in 0..N {
+                for j in 0..N {
+                    let want = if active[i] && active[j] {
+                        theirs[(i, j)]
+                    } else {
+                        0.0
+                    };
+                    let tol = 1e-9 * (theirs[(i, i)] * theirs[(j, j)]).sqrt();
+                    assert!(
+                        (ours[(i, j)] - want).abs() <= tol,
+                        "case {case}, ({i}, {j}): {} against {want}",
+                        ours[(i, j)]
+                    );
+                }
+            }
+            let identity_on_active =
+                SMatrix::<f64, N, N>::from_fn(|i, j| if i == j && active[i] { 1.0 } else { 0.0 });
+            let residual = (a * ours - identity_on_active).abs().max();
             assert!(
                 residual < 1e-6,
                 "case {case}: A A^-1 - I reaches {residual}"
             );
-            for i in 0..N {
-                let sd_i = inv_theirs[(i, i)].sqrt();
-                let want = if active[i] { x_theirs[i] } else { 0.0 };
-                let scale = sd_i * b.norm() * 1e3;
-                assert!(close(x_ours[i], want, scale), "case {case}, x[{i}]");
-                for j in 0..N {
-                    let want = if active[i] && active[j] {
-                        inv_theirs[(i, j)]
-                    } else {
-                        0.0
-                    };
-                    let scale = sd_i * inv_theirs[(j, j)].sqrt();
-                    assert!(
-                        close(inv_ours[(i, j)], want, scale),
-                        "case {case}, inverse ({i}, {j}): {} against {want}",
-                        inv_ours[(i, j)]
-                    );
-                }
-            }
         }
+    }
+
+    #[test]
+    fn damping_factors_the_matrix_with_its_active_diagonal_scaled() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for case in 0..200 {
+            let active = random_active(&mut rng);
+            let a = normal_matrix(&mut rng, &active);
+            let lambda = 10f64.powf(rng.random_range(-9.0..3.0));
+            let mut damped = a;
+            for i in (0..N).filter(|i| active[*i]) {
+                damped[(i, i)] *= 1.0 + lambda;
+            }
+            let b = rhs(&mut rng, &active);
+            let mut ours = ActiveCholesky::default();
+            assert!(ours.factor(&a, &active, lambda), "case {case}");
+            let theirs = nalgebra::Cholesky::new(damped).expect("positive definite");
+            assert_eq!(ours.solve(&b), theirs.solve(&b), "case {case}");
+        }
+    }
+
+    #[test]
+    fn a_factor_refactored_in_place_forgets_the_last_one_even_after_a_failure() {
+        let mut rng = ChaCha8Rng::seed_from_u64(10);
+        let mut c = ActiveCholesky::default();
+        let all = [true; N];
+        let a = normal_matrix(&mut rng, &all);
+        assert!(c.factor(&a, &all, 0.0));
+        // A failed factor holds no parameters: no step, no variance.
+        let mut bad = a;
+        bad[(3, 3)] = -1.0;
+        assert!(!c.factor(&bad, &all, 0.0));
+        let b = rhs(&mut rng, &all);
+        assert_eq!(c.solve(&b), SVector::<f64, N>::zeros());
+        assert_eq!(c.inverse(), SMatrix::<f64, N, N>::zeros());
+        // Then a smaller active set, as a static fit after a turn fit has.
+        let fewer = [true, true, false, false, true, true, false];
+        let a = normal_matrix(&mut rng, &fewer);
+        assert!(c.factor(&a, &fewer, 0.0));
+        let fresh = ActiveCholesky::new(&a, &fewer).expect("factor");
+        assert_eq!(c.solve(&b), fresh.solve(&b));
+        assert_eq!(c.inverse(), fresh.inverse());
     }
 
     #[test]
     fn a_matrix_that_is_not_positive_definite_on_the_active_parameters_has_no_factor() {
         let mut a = SMatrix::<f64, 3, 3>::identity();
         a[(1, 1)] = -1.0;
-        assert!(Cholesky::new(&a, &[true, true, true]).is_none());
+        assert!(ActiveCholesky::new(&a, &[true, true, true]).is_none());
         assert!(
-            Cholesky::new(&a, &[true, false, true]).is_some(),
+            ActiveCholesky::new(&a, &[true, false, true]).is_some(),
             "row 1 is not read"
         );
         a[(0, 0)] = 0.0;
-        assert!(Cholesky::new(&a, &[true, false, true]).is_none());
+        assert!(ActiveCholesky::new(&a, &[true, false, true]).is_none());
         a[(0, 0)] = f64::NAN;
-        assert!(Cholesky::new(&a, &[true, false, false]).is_none());
+        assert!(ActiveCholesky::new(&a, &[true, false, false]).is_none());
         // Singular: the second row is twice the first.
         let s = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 4.0);
-        assert!(Cholesky::new(&s, &[true, true]).is_none());
+        assert!(ActiveCholesky::new(&s, &[true, true]).is_none());
     }
 
     #[test]
     fn no_active_parameter_gives_a_zero_solution_and_inverse() {
         let a = SMatrix::<f64, 2, 2>::identity();
-        let c = Cholesky::new(&a, &[false, false]).expect("empty factor");
+        let c = ActiveCholesky::new(&a, &[false, false]).expect("empty factor");
         assert_eq!(
             c.solve(&SVector::from([1.0, 2.0])),
             SVector::<f64, 2>::zeros()

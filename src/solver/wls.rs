@@ -19,7 +19,7 @@ use std::f64::consts::TAU;
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
 use super::geometry::bearing;
-use super::spd::Cholesky;
+use super::spd::ActiveCholesky;
 use super::{
     bearing_error_scale_m, check_limits, distinct_sensors, drms, paper, period_from_window,
     FitMotion, Hint, Observation, RatePrior, Solution, SolveError, Window,
@@ -453,7 +453,7 @@ fn fit(
     let mut lambda = 0.0_f64;
     let mut iterations = 0;
     let mut converged = false;
-    let mut chol = Cholesky::default();
+    let mut chol = ActiveCholesky::default();
     // Whether `chol` is the undamped normal matrix's, when the iteration ends on it.
     let mut factored_normal = false;
     // When the iteration ends on a step taken without another pass, the
@@ -468,7 +468,10 @@ fn fit(
             }
             return Err(SolveError::DegenerateGeometry { hdop: f64::MAX });
         }
-        let delta = chol.solve(&sup_rhs);
+        // The right-hand side of the model's own parameters (the superset's
+        // others, accumulated for the score, take no part in the step).
+        let rhs = ParamVec::from_fn(|i, _| if active[i] { sup_rhs[i] } else { 0.0 });
+        let delta = chol.solve(&rhs);
         let mut candidate = theta + delta;
         candidate[ITN] = wrap_near_zero(candidate[ITN], candidate[IP]);
         if active[IR] && model.rate_prior.is_some() && candidate[IR].abs() > MAX_TURN_RATE_RAD_S {
@@ -482,7 +485,7 @@ fn fit(
         }
         let step_m = delta[IX].hypot(delta[IY]);
         // Gauss–Newton's predicted decrease of the cost (chi-square units).
-        let predicted_decrease = delta.dot(&sup_rhs);
+        let predicted_decrease = delta.dot(&rhs);
         if lambda == 0.0 && predicted_decrease.abs() < COST_TOLERANCE {
             // The step moves the fit by under COST_TOLERANCE: take it without
             // another pass (the normal matrix is the same to that order).
@@ -531,11 +534,9 @@ fn fit(
         // fitted (the partitioned inverse). At the model's optimum the first is
         // ~0; when the last step was taken without a pass, the normal equations
         // are from before it, and the first is that step's predicted decrease.
-        if chol.factor(&sup_normal, &accumulate, 0.0) {
-            (sup_rhs.dot(&chol.solve(&sup_rhs)) - untaken_decrease).max(0.0)
-        } else {
-            f64::INFINITY
-        }
+        ActiveCholesky::new(&sup_normal, &accumulate).map_or(f64::INFINITY, |c| {
+            (sup_rhs.dot(&c.solve(&sup_rhs)) - untaken_decrease).max(0.0)
+        })
     });
     Ok(Fit {
         theta,
@@ -1007,7 +1008,8 @@ fn obs_exceed(obs: &[Observation], model: Model) -> bool {
 fn velocity_score(obs: &[Observation], excluded: &[usize], fit: &Fit, cv: Model) -> f64 {
     fit.score.unwrap_or_else(|| {
         let (_, normal, rhs) = evaluate(obs, excluded, &fit.theta, cv);
-        Cholesky::new(&normal, &cv.active()).map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
+        ActiveCholesky::new(&normal, &cv.active())
+            .map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
     })
 }
 
@@ -1530,7 +1532,7 @@ pub fn crlb(
     let mut theta = start_theta(position_m, velocity_mps, period_s);
     theta[ITN] = phase_for(obs, &theta);
     let (_, normal, _) = evaluate(obs, &[], &theta, model);
-    let inv = Cholesky::new(&normal, &model.active())?.inverse();
+    let inv = ActiveCholesky::new(&normal, &model.active())?.inverse();
     let block = inv.fixed_view::<2, 2>(IX, IX).into_owned();
     block.iter().all(|x| x.is_finite()).then_some(block)
 }
@@ -1795,7 +1797,7 @@ mod tests {
         assert_eq!(f.iterations, 1, "it ends on the first step");
         let (_, n, r) = evaluate_with(&obs, &[], &f.theta, still, cv.active());
         let at_solution = r.dot(
-            &Cholesky::new(&n, &cv.active())
+            &ActiveCholesky::new(&n, &cv.active())
                 .expect("positive definite")
                 .solve(&r),
         );

@@ -6,10 +6,10 @@
 //! reads exactly as serde_json reads them and returns `None` for anything else
 //! (whitespace, an escape, `rssi_dbm`, `null`, a negative or malformed number, a
 //! repeated or unknown field), which the decoder then hands to serde_json, errors
-//! and all. It costs about a fifth of serde_json's derive on the same line, whose
-//! decoding was a sixteenth of `locate`'s instructions (docs/performance.md,
+//! and all. Decoding a line took 2,100 instructions with serde_json's derive
+//! and takes 1,260 with the scanner, lookups included (docs/performance.md,
 //! tenth session). The tests check that whatever it takes, serde_json reads the
-//! same from.
+//! same from, and that it takes every line the simulator writes.
 
 use std::borrow::Cow;
 
@@ -153,49 +153,17 @@ mod tests {
             r#"{"sensor":"R1","emitter":"E","t_ns":1,"x":2}"#,
             r#"{"sensor":"R1","emitter":"E","t_ns":1} "#,
             r#"{"sensor":"R1","emitter":"E","t_ns":1,}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":-0}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":1,"t_ns":2}"#,
+            r#"{"sensor":"R1","emitter":"E","t_ns":1,"seq":1,"seq":2}"#,
+            r#"{"sensor":"R1","emitter":"E","emitter":"F","t_ns":1}"#,
+            "{}",
             "{\"sensor\":\"R\t1\",\"emitter\":\"E\",\"t_ns\":1}",
             r#"{"sensor":"R1","emitter":"E","t_ns":1"#,
             "",
         ] {
             assert_eq!(scan(line), None, "{line}");
         }
-    }
-
-    /// Pieces of hit lines, right and wrong, for the property below.
-    fn fragment() -> impl Strategy<Value = &'static str> {
-        prop::sample::select(vec![
-            "{",
-            "}",
-            ",",
-            ":",
-            "\"",
-            "\"sensor\"",
-            "\"emitter\"",
-            "\"t_ns\"",
-            "\"seq\"",
-            "\"rssi_dbm\"",
-            "\"R1\"",
-            "\"E-1\"",
-            "\"\"",
-            "\"a\\\"b\"",
-            "\"\\u00e9\"",
-            "0",
-            "00",
-            "7",
-            "-3",
-            "1.5",
-            "2e3",
-            "1696328102123456789",
-            "9223372036854775807",
-            "9223372036854775808",
-            "18446744073709551616",
-            "null",
-            "true",
-            " ",
-            "\t",
-            "é",
-            "\u{1}",
-        ])
     }
 
     /// A JSON string: plain text as it is, or any text as serde_json writes it
@@ -230,12 +198,30 @@ mod tests {
 
     proptest! {
         #[test]
-        fn whatever_is_scanned_serde_reads_the_same(parts in prop::collection::vec(fragment(), 0..16)) {
-            assert_agrees_with_serde(&parts.concat());
+        fn every_line_the_simulator_writes_is_scanned_as_serde_reads_it(
+            sensor in "[ -~]{0,8}",
+            emitter in any::<String>(),
+            t_ns in 0..=i64::MAX,
+            seq in any::<Option<u64>>(),
+        ) {
+            let hit = crate::records::HitRecord {
+                sensor: &sensor,
+                emitter: &emitter,
+                t_ns,
+                seq,
+                rssi_dbm: None,
+            };
+            let line = serde_json::to_string(&hit).expect("a hit line");
+            let plain = |s: &str| !s.bytes().any(|b| b < 0x20 || b == b'"' || b == b'\\');
+            if plain(&sensor) && plain(&emitter) {
+                assert_taken_as_serde_reads_it(&line);
+            } else {
+                prop_assert_eq!(scan(&line), None, "{}", line);
+            }
         }
 
         #[test]
-        fn lines_of_real_fields_in_any_order_are_scanned_as_serde_reads_them(
+        fn lines_of_fields_in_any_order_right_or_wrong_are_scanned_only_as_serde_reads_them(
             fields in (
                 json_string(),
                 json_string(),
