@@ -9,7 +9,8 @@
 //! - [`config`]: the TOML file -> a validated [`config::Config`] (sensor network
 //!   in a local UTM-based plane frame, radar, grouping and solver settings).
 //! - [`geo`]: WGS84 <-> UTM, through `proj4rs`.
-//! - [`wire`]: NDJSON bytes -> [`model::Hit`]s.
+//! - [`wire`]: NDJSON bytes -> [`model::Hit`]s (the plain line by its own
+//!   scanner, everything else by serde_json).
 //! - [`auth`]: signed hit lines: the frame, HMAC-SHA256 tags, per-sensor replay
 //!   windows, `[auth]` (pure).
 //! - [`admission`]: token buckets, the capped source table, the rate-limited log
@@ -20,7 +21,8 @@
 //! - [`deadline`]: expiry that touches only the entries due (a min-heap of
 //!   expiry instants beside a map), used by the grouper, pipeline, tracker and
 //!   engine.
-//! - [`solver`]: the paper's method, weighted least squares, Cramér–Rao bound.
+//! - [`solver`]: the paper's method, weighted least squares, Cramér–Rao bound
+//!   (with `solver::spd`, the fit's Cholesky over its active parameters).
 //! - [`pipeline`]: grouping + solving as one state machine (hits in, fixes out).
 //! - [`integrity`]: per-sensor health across fixes and vessels; a sensor whose
 //!   hits the solver's chi-square test keeps excluding is left out (pure).

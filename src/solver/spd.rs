@@ -271,6 +271,21 @@ mod tests {
         std::array::from_fn(|_| rng.random_bool(0.7))
     }
 
+    /// Calls `check` with the case number, the generator, a random active set
+    /// and a normal matrix for it, `cases` times from `seed`.
+    fn for_random_normal_matrices(
+        seed: u64,
+        cases: usize,
+        mut check: impl FnMut(usize, &mut ChaCha8Rng, [bool; N], SMatrix<f64, N, N>),
+    ) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for case in 0..cases {
+            let active = random_active(&mut rng);
+            let a = normal_matrix(&mut rng, &active);
+            check(case, &mut rng, active, a);
+        }
+    }
+
     /// The right-hand side, zero on the inactive parameters (as nalgebra needs
     /// for its identity rows to give a zero step there).
     fn rhs(rng: &mut ChaCha8Rng, active: &[bool; N]) -> SVector<f64, N> {
@@ -285,11 +300,8 @@ mod tests {
 
     #[test]
     fn factor_and_solve_are_nalgebras_to_the_bit_without_reading_the_inactive_rows() {
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
-        for case in 0..500 {
-            let active = random_active(&mut rng);
-            let a = normal_matrix(&mut rng, &active);
-            let b = rhs(&mut rng, &active);
+        for_random_normal_matrices(7, 500, |case, rng, active, a| {
+            let b = rhs(rng, &active);
             let theirs = nalgebra::Cholesky::new(a).expect("positive definite");
             let ours = ActiveCholesky::new(&poisoned(&a, &active), &active).expect("factor");
             let index: Vec<usize> = (0..N).filter(|i| active[*i]).collect();
@@ -310,15 +322,12 @@ mod tests {
                     "case {case}, x[{i}]"
                 );
             }
-        }
+        });
     }
 
     #[test]
     fn the_inverse_is_nalgebras_on_the_active_parameters_and_zero_elsewhere() {
-        let mut rng = ChaCha8Rng::seed_from_u64(8);
-        for case in 0..500 {
-            let active = random_active(&mut rng);
-            let a = normal_matrix(&mut rng, &active);
+        for_random_normal_matrices(8, 500, |case, _, active, a| {
             let theirs = nalgebra::Cholesky::new(a)
                 .expect("positive definite")
                 .inverse();
@@ -347,26 +356,23 @@ mod tests {
                 residual < 1e-6,
                 "case {case}: A A^-1 - I reaches {residual}"
             );
-        }
+        });
     }
 
     #[test]
     fn damping_factors_the_matrix_with_its_active_diagonal_scaled() {
-        let mut rng = ChaCha8Rng::seed_from_u64(9);
-        for case in 0..200 {
-            let active = random_active(&mut rng);
-            let a = normal_matrix(&mut rng, &active);
+        for_random_normal_matrices(9, 200, |case, rng, active, a| {
             let lambda = 10f64.powf(rng.random_range(-9.0..3.0));
             let mut damped = a;
             for i in (0..N).filter(|i| active[*i]) {
                 damped[(i, i)] *= 1.0 + lambda;
             }
-            let b = rhs(&mut rng, &active);
+            let b = rhs(rng, &active);
             let mut ours = ActiveCholesky::default();
             assert!(ours.factor(&a, &active, lambda), "case {case}");
             let theirs = nalgebra::Cholesky::new(damped).expect("positive definite");
             assert_eq!(ours.solve(&b), theirs.solve(&b), "case {case}");
-        }
+        });
     }
 
     #[test]
