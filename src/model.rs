@@ -7,8 +7,8 @@ use std::sync::Arc;
 /// The hash map of the per-hit path (emitter and sensor ids to their state):
 /// foldhash, seeded per process, instead of the standard library's SipHash,
 /// which cost 1.6 % more of `locate`'s instructions over the four lookups a
-/// hit makes (docs/dependencies.md). Keys are ids, so iteration order is as arbitrary as
-/// with the standard hasher: nothing that is written out depends on it.
+/// hit makes (docs/dependencies.md). Iteration order is as arbitrary as with
+/// the standard hasher, and nothing written out depends on it.
 pub type FastMap<K, V> = std::collections::HashMap<K, V, foldhash::fast::RandomState>;
 
 /// Index of a sensor in the network's [`crate::config::Network`]; cheap to copy and

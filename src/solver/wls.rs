@@ -448,11 +448,11 @@ fn fit(
         Some(pass) if excluded.is_empty() && pass.theta == theta => pass.normal(model, accumulate),
         _ => evaluate_with(obs, excluded, &theta, model, accumulate),
     };
-    // The factor reads only the model's own rows of the superset's normal
-    // equations, and the step is zero on the others.
     let mut lambda = 0.0_f64;
     let mut iterations = 0;
     let mut converged = false;
+    // The step's factor, of the model's own rows of the superset's normal
+    // matrix (the step is zero on the others), refactored in every iteration.
     let mut chol = ActiveCholesky::default();
     // Whether `chol` is the undamped normal matrix's, when the iteration ends on it.
     let mut factored_normal = false;
