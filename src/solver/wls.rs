@@ -284,7 +284,8 @@ impl Accumulator {
     }
 
     /// Adds the rate prior's pseudo-observation and returns (cost, normal
-    /// matrix, right-hand side), inactive parameters as identity rows.
+    /// matrix, right-hand side), zero on the inactive parameters (the factor,
+    /// `spd::ActiveCholesky`, reads only the active ones).
     fn finish(self, theta: &ParamVec, model: Model) -> (f64, ParamMat, ParamVec) {
         let active = self.active;
         let mut cost = self.cost;
@@ -314,8 +315,6 @@ impl Accumulator {
                 for b in 0..a {
                     n[(a, b)] = n[(b, a)];
                 }
-            } else {
-                n[(a, a)] = 1.0;
             }
         }
         (cost, n, rhs)

@@ -6,9 +6,9 @@
 //! reads exactly as serde_json reads them and returns `None` for anything else
 //! (whitespace, an escape, `rssi_dbm`, `null`, a negative or malformed number, a
 //! repeated or unknown field), which the decoder then hands to serde_json, errors
-//! and all. Decoding a line took 2,100 instructions with serde_json's derive
-//! and takes 1,260 with the scanner, lookups included (docs/performance.md,
-//! tenth session). The tests check that whatever it takes, serde_json reads the
+//! and all. Decoding a line took 1,940 instructions with serde_json's derive
+//! and takes 1,260 with the scanner, the sensor and emitter lookups included
+//! (docs/performance.md, tenth session). The tests check that whatever it takes, serde_json reads the
 //! same from, and that it takes every line the simulator writes.
 
 use std::borrow::Cow;
@@ -124,7 +124,7 @@ mod tests {
     }
 
     #[test]
-    fn the_documented_and_the_simulators_lines_are_scanned_as_serde_reads_them() {
+    fn plain_lines_with_fields_in_any_order_are_scanned_as_serde_reads_them() {
         for line in [
             r#"{"sensor":"R1","emitter":"E-244690000","t_ns":1696328102123456789}"#,
             r#"{"sensor":"R1","emitter":"E-244690000","t_ns":1696328102123456789,"seq":7}"#,
