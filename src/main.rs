@@ -10,8 +10,25 @@ use beamfix::cli::{self, BenchCommand, Cli, Command};
 /// mimalloc rather than glibc's malloc: the daemon allocates small strings and
 /// events for every hit on several threads, and mimalloc halved its latency
 /// tail (docs/dependencies.md).
+#[cfg(not(feature = "heap-stats"))]
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// With the `heap-stats` feature, mimalloc counted: the bytes the process holds
+/// are `beamfix_heap_live_bytes` (a leak hunt's instrument, not a default).
+#[cfg(feature = "heap-stats")]
+#[global_allocator]
+static ALLOCATOR: stats_alloc::StatsAlloc<mimalloc::MiMalloc> =
+    stats_alloc::StatsAlloc::new(mimalloc::MiMalloc);
+
+/// Bytes allocated and not yet freed by the whole process (`stats_alloc`
+/// counts a reallocation's growth as allocated and its shrinking as freed).
+#[cfg(feature = "heap-stats")]
+fn heap_live_bytes() -> i64 {
+    let s = ALLOCATOR.stats();
+    i64::try_from(s.bytes_allocated).unwrap_or(i64::MAX)
+        - i64::try_from(s.bytes_deallocated).unwrap_or(i64::MAX)
+}
 
 fn init_tracing(json: bool) {
     let filter = tracing_subscriber::EnvFilter::try_from_env("BEAMFIX_LOG")
@@ -27,6 +44,8 @@ fn init_tracing(json: bool) {
 }
 
 fn main() -> ExitCode {
+    #[cfg(feature = "heap-stats")]
+    beamfix::metrics::set_heap_reader(heap_live_bytes);
     let args = Cli::parse();
     init_tracing(args.log_json);
     let result = match &args.command {

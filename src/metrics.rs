@@ -5,6 +5,8 @@
 //! Labels have bounded cardinality: transports, fixed reason labels from the core,
 //! methods, queue names. Never an emitter or a sensor id.
 
+use std::sync::OnceLock;
+
 use prometheus::{
     exponential_buckets, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge,
     IntGaugeVec, Opts, Registry, TextEncoder,
@@ -67,6 +69,19 @@ pub struct Metrics {
     /// HTTP requests refused by the API's access control, by reason.
     pub api_denied: IntCounterVec,
     pub tcp_tls_handshake_failures: IntCounter,
+    /// Bytes the process holds from its allocator, set at each rendering; only
+    /// when the binary counts its allocations ([`set_heap_reader`]).
+    heap_live_bytes: Option<IntGauge>,
+}
+
+/// How to read the process's live heap, when the binary counts its
+/// allocations (the `heap-stats` feature of `main.rs`).
+static HEAP_READER: OnceLock<fn() -> i64> = OnceLock::new();
+
+/// Makes every [`Metrics`] created after it export `beamfix_heap_live_bytes`,
+/// read by `read` when the metrics are rendered. The first reader set stays.
+pub fn set_heap_reader(read: fn() -> i64) {
+    let _ = HEAP_READER.set(read);
 }
 
 /// Label values of [`Metrics::hits_rejected`] for rejections outside the core.
@@ -241,6 +256,14 @@ impl Metrics {
                 "tcp_tls_handshake_failures_total",
                 "TCP ingest connections closed for a failed or slow TLS handshake."
             )?),
+            heap_live_bytes: match HEAP_READER.get() {
+                Some(_) => Some(reg!(IntGauge::new(
+                    "heap_live_bytes",
+                    "Bytes allocated and not yet freed by the whole process (a binary \
+                     built with the heap-stats feature only)."
+                )?)),
+                None => None,
+            },
             registry,
         };
         Ok(m)
@@ -249,6 +272,9 @@ impl Metrics {
     /// The Prometheus text exposition of every series.
     #[must_use]
     pub fn render(&self) -> String {
+        if let (Some(gauge), Some(read)) = (&self.heap_live_bytes, HEAP_READER.get()) {
+            gauge.set(read());
+        }
         TextEncoder::new()
             .encode_to_string(&self.registry.gather())
             .unwrap_or_else(|e| format!("# encoding failed: {e}\n"))
@@ -303,6 +329,18 @@ mod tests {
         assert!(text.contains("beamfix_solve_seconds_bucket"));
         assert!(text.contains("beamfix_expire_seconds_count 1"));
         assert!(text.contains("beamfix_queue_depth{queue=\"hits\"} 3"));
+    }
+
+    #[test]
+    fn the_live_heap_is_exported_once_a_reader_is_set_and_read_at_each_rendering() {
+        // The reader is process-wide: any `Metrics` created after this in the
+        // test binary exports the gauge too, which no other test minds.
+        fn twelve_mib() -> i64 {
+            12 << 20
+        }
+        set_heap_reader(twelve_mib);
+        let text = Metrics::new().expect("metrics").render();
+        assert!(text.contains("beamfix_heap_live_bytes 12582912"), "{text}");
     }
 
     #[test]

@@ -41,6 +41,13 @@ impl EmitterId {
     pub fn as_str(&self) -> &str {
         &self.0
     }
+
+    /// Whether another clone of this id exists. (False is final: with no other
+    /// clone, nobody else can make one.)
+    #[must_use]
+    pub fn is_held_elsewhere(&self) -> bool {
+        Arc::strong_count(&self.0) > 1
+    }
 }
 
 impl fmt::Debug for EmitterId {

@@ -141,6 +141,20 @@ fn scrape(addr: SocketAddr) -> Result<String> {
         .map_or(text.clone(), |(_, b)| b.to_owned()))
 }
 
+/// `beamfix_heap_live_bytes` in MiB, NaN when the exposition has none (a
+/// binary without the `heap-stats` feature).
+fn heap_mib(text: &str) -> f64 {
+    let name = "beamfix_heap_live_bytes";
+    if text
+        .lines()
+        .any(|l| l.strip_prefix(name).is_some_and(|r| r.starts_with(' ')))
+    {
+        sum_of(text, name) / (1024.0 * 1024.0)
+    } else {
+        f64::NAN
+    }
+}
+
 /// Sum of every series of `name` (whatever its labels) in an exposition.
 fn sum_of(text: &str, name: &str) -> f64 {
     text.lines()
@@ -216,15 +230,35 @@ fn sum_by_label(text: &str, name: &str, label: &str) -> Vec<(String, f64)> {
     out
 }
 
-/// Resident memory of a process, MiB.
-fn rss_mib(pid: u32) -> f64 {
-    std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .ok()
-        .and_then(|t| {
-            let l = t.lines().find(|l| l.starts_with("VmRSS:"))?;
-            l.split_whitespace().nth(1)?.parse::<f64>().ok()
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
+/// A process's resident memory, MiB: all of it, and its anonymous part (the
+/// heap, stacks) against the file-backed and shared part (the binary's pages,
+/// SQLite's shared-memory index), from `/proc/PID/status`. NaN where unread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Resident {
+    rss_mib: f64,
+    anon_mib: f64,
+    file_mib: f64,
+}
+
+impl Resident {
+    fn of(pid: u32) -> Self {
+        Self::parse(&std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default())
+    }
+
+    fn parse(status: &str) -> Self {
+        let kib = |key: &str| {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(key)?.strip_prefix(':'))
+                .and_then(|rest| rest.split_whitespace().next()?.parse::<f64>().ok())
+                .map_or(f64::NAN, |kb| kb / 1024.0)
+        };
+        Self {
+            rss_mib: kib("VmRSS"),
+            anon_mib: kib("RssAnon"),
+            file_mib: kib("RssFile") + kib("RssShmem"),
+        }
+    }
 }
 
 /// Hits the [`SendLog`] remembers, the oldest forgotten first: 20 s of traffic
@@ -298,13 +332,18 @@ struct Row {
     /// The daemon's own p99, from receiving the hit to publishing its fix: the
     /// bound of its histogram bucket (`beamfix_hit_to_publish_seconds`).
     daemon_p99_ms: f64,
-    rss_mib: f64,
+    rss: Resident,
+    /// `beamfix_heap_live_bytes` in MiB: what the daemon's allocator has handed
+    /// out and not had back (NaN unless the binary has the `heap-stats`
+    /// feature). RSS less this is what the allocator keeps, fragmentation
+    /// included, plus stacks and mapped files.
+    heap_mib: f64,
     /// The hypervisor's share of the machine's CPU time over the interval.
     steal_pct: f64,
 }
 
 impl Row {
-    const HEADER: [&'static str; 15] = [
+    const HEADER: [&'static str; 18] = [
         "t_s",
         "offered",
         "processed",
@@ -319,6 +358,9 @@ impl Row {
         "send_late_p99_ms",
         "daemon_p99_le_ms",
         "rss_mib",
+        "rss_anon_mib",
+        "rss_file_mib",
+        "heap_mib",
         "steal_pct",
     ];
 
@@ -337,7 +379,10 @@ impl Row {
             format!("{:.2}", self.p99_from_send_ms),
             format!("{:.2}", self.send_late_p99_ms),
             format!("{:.2}", self.daemon_p99_ms),
-            format!("{:.1}", self.rss_mib),
+            format!("{:.1}", self.rss.rss_mib),
+            format!("{:.1}", self.rss.anon_mib),
+            format!("{:.1}", self.rss.file_mib),
+            format!("{:.1}", self.heap_mib),
             format!("{:.1}", self.steal_pct),
         ]
     }
@@ -597,7 +642,8 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
             p99_from_send_ms: quantile(&from_send, 0.99),
             send_late_p99_ms: quantile(&send_late, 0.99),
             daemon_p99_ms: bucket_quantile(&publish_before, &publish_now, 0.99) * 1e3,
-            rss_mib: rss_mib(pid),
+            rss: Resident::of(pid),
+            heap_mib: heap_mib(&text),
             steal_pct,
         };
         println!("| {} |", row.cells().join(" | "));
@@ -635,8 +681,8 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     all_latencies.sort_by(f64::total_cmp);
     all_from_send.sort_by(f64::total_cmp);
     all_send_late.sort_by(f64::total_cmp);
-    let rss: Vec<f64> = rows.iter().map(|r| r.rss_mib).collect();
-    let warm = rows.get(1).map_or(f64::NAN, |r| r.rss_mib);
+    let rss: Vec<f64> = rows.iter().map(|r| r.rss.rss_mib).collect();
+    let warm = rows.get(1).map_or(f64::NAN, |r| r.rss.rss_mib);
     println!();
     println!(
         "offered {} hits, processed {}, rejected {}, lost {} ({:.4} %: {} in the kernel's UDP buffer, \
@@ -678,9 +724,25 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
          max {:.1} MiB; daemon exit {status}",
         rss.first().copied().unwrap_or(f64::NAN),
         warm,
-        last.rss_mib,
+        last.rss.rss_mib,
         rss.iter().copied().fold(f64::NAN, f64::max)
     );
+    let anon: Vec<f64> = rows.iter().map(|r| r.rss.anon_mib).collect();
+    println!(
+        "daemon anonymous RSS: {:.1} MiB at the second interval, {:.1} MiB at the end, max {:.1} MiB",
+        rows.get(1).map_or(f64::NAN, |r| r.rss.anon_mib),
+        last.rss.anon_mib,
+        anon.iter().copied().fold(f64::NAN, f64::max)
+    );
+    let heap: Vec<f64> = rows.iter().map(|r| r.heap_mib).collect();
+    if heap.iter().any(|h| !h.is_nan()) {
+        println!(
+            "daemon live heap (heap-stats): {:.1} MiB at the second interval, {:.1} MiB at the end, max {:.1} MiB",
+            rows.get(1).map_or(f64::NAN, |r| r.heap_mib),
+            last.heap_mib,
+            heap.iter().copied().fold(f64::NAN, f64::max)
+        );
+    }
     let rejected: Vec<String> = sum_by_label(&last_text, "beamfix_hits_rejected_total", "reason")
         .iter()
         .filter(|(_, n)| *n > 0.0)
@@ -704,6 +766,23 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn resident_memory_is_split_into_anonymous_and_file_backed_pages() {
+        let status = "Name:\tbeamfix\nVmRSS:\t  307200 kB\nRssAnon:\t  296960 kB\n\
+                      RssFile:\t    9216 kB\nRssShmem:\t    1024 kB\nVmSwap:\t0 kB\n";
+        let r = Resident::parse(status);
+        assert_eq!((r.rss_mib, r.anon_mib, r.file_mib), (300.0, 290.0, 10.0));
+        let unread = Resident::parse("");
+        assert!(unread.rss_mib.is_nan() && unread.anon_mib.is_nan() && unread.file_mib.is_nan());
+    }
+
+    #[test]
+    fn the_heap_column_reads_the_gauge_and_is_nan_without_it() {
+        let with = "# TYPE beamfix_heap_live_bytes gauge\nbeamfix_heap_live_bytes 3145728\n";
+        assert_eq!(heap_mib(with), 3.0);
+        assert!(heap_mib("beamfix_hits_processed_total{transport=\"udp\"} 5\n").is_nan());
+    }
 
     #[test]
     fn the_send_log_gives_a_hit_its_lateness_and_forgets_the_oldest_first() {

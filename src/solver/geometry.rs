@@ -57,8 +57,11 @@ pub struct Ellipse {
 /// eigen-decomposition of the symmetric 2x2 matrix.
 #[must_use]
 pub fn ellipse95(cov: &Matrix2<f64>) -> Ellipse {
-    let (l_major, l_minor, major_axis) = eigen_sym2(cov);
-    let orientation = bearing(Vector2::zeros(), major_axis).to_degrees();
+    let (l_major, l_minor, angle_rad) = eigen_sym2_angle(cov);
+    // The major axis's bearing, clockwise from north, is a quarter turn less
+    // its angle from east (taken as it is rather than through the axis's unit
+    // vector: a sine, a cosine and an arctangent fewer per fix).
+    let orientation = 90.0 - angle_rad.to_degrees();
     Ellipse {
         semi_major_m: ELLIPSE95_SCALE * l_major.max(0.0).sqrt(),
         semi_minor_m: ELLIPSE95_SCALE * l_minor.max(0.0).sqrt(),
@@ -70,14 +73,19 @@ pub fn ellipse95(cov: &Matrix2<f64>) -> Ellipse {
 /// symmetric 2x2 matrix.
 #[must_use]
 pub fn eigen_sym2(m: &Matrix2<f64>) -> (f64, f64, Vector2<f64>) {
+    let (l1, l2, angle) = eigen_sym2_angle(m);
+    (l1, l2, Vector2::new(angle.cos(), angle.sin()))
+}
+
+/// [`eigen_sym2`] with the larger eigenvalue's axis as its angle from the x
+/// (east) axis, counterclockwise, radians in [-pi/2, pi/2].
+#[must_use]
+pub fn eigen_sym2_angle(m: &Matrix2<f64>) -> (f64, f64, f64) {
     let (a, b, d) = (m[(0, 0)], 0.5 * (m[(0, 1)] + m[(1, 0)]), m[(1, 1)]);
     let mean = 0.5 * (a + d);
     let half_diff = 0.5 * (a - d);
     let radius = half_diff.hypot(b);
-    let (l1, l2) = (mean + radius, mean - radius);
-    // Angle of the major axis from the x (east) axis.
-    let angle = 0.5 * (2.0 * b).atan2(a - d);
-    (l1, l2, Vector2::new(angle.cos(), angle.sin()))
+    (mean + radius, mean - radius, 0.5 * (2.0 * b).atan2(a - d))
 }
 
 /// Distance root mean square of a position covariance: `sqrt(trace)`, metres.
@@ -329,6 +337,35 @@ mod tests {
         assert_abs_diff_eq!(e.orientation_deg, 45.0, epsilon = 1e-9);
         let e = ellipse95(&Matrix2::new(2.0, -1.0, -1.0, 2.0));
         assert_abs_diff_eq!(e.orientation_deg, 135.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn ellipse_orientation_is_the_bearing_of_the_major_axis_eigenvector() {
+        // East-elongated, isotropic, and tilted both ways at several aspect
+        // ratios: the orientation taken from the axis's angle is the bearing of
+        // the unit eigenvector that `eigen_sym2` returns (modulo 180 degrees).
+        let mut cases = vec![
+            Matrix2::new(4.0, 0.0, 0.0, 1.0),
+            Matrix2::new(1.0, 0.0, 0.0, 1.0),
+        ];
+        for k in 0..24 {
+            let angle = f64::from(k) * PI / 24.0 - PI / 2.0;
+            let (c, s) = (angle.cos(), angle.sin());
+            let rot = Matrix2::new(c, -s, s, c);
+            for major in [1.5, 10.0, 1e4] {
+                cases.push(rot * Matrix2::new(major, 0.0, 0.0, 1.0) * rot.transpose());
+            }
+        }
+        for cov in cases {
+            let (_, _, axis) = eigen_sym2(&cov);
+            let want = bearing(Vector2::zeros(), axis)
+                .to_degrees()
+                .rem_euclid(180.0);
+            let got = ellipse95(&cov).orientation_deg;
+            assert!((0.0..180.0).contains(&got), "{cov}: {got}");
+            let diff = (got - want).rem_euclid(180.0);
+            assert!(diff.min(180.0 - diff) < 1e-9, "{cov}: {got} against {want}");
+        }
     }
 
     #[test]

@@ -144,6 +144,11 @@ struct Fit {
     score: Option<f64>,
 }
 
+/// 1 / (2 pi).
+const INV_TAU: f64 = 1.0 / TAU;
+/// Seconds a radar pulse takes per metre.
+const INV_SPEED_OF_LIGHT_S_PER_M: f64 = 1.0 / SPEED_OF_LIGHT_MPS;
+
 /// Residual (seconds) and gradient of the predicted hit time for one observation.
 ///
 /// The vessel is at `q(t) = p + v t + r J v t^2 / 2` (`J` turns a vector a quarter
@@ -162,13 +167,16 @@ fn residual_and_gradient(o: &Observation, theta: &ParamVec) -> (f64, [f64; NP]) 
     // A vessel on top of a sensor sees no bearing; keep the gradient finite.
     let rho2 = (dx * dx + dy * dy).max(1e-6);
     // A quarter of the solver's time went to libm's atan2; this one is as
-    // accurate to 1e-15 rad at less than half the cost.
-    let u = super::atan::atan2(dx, dy) / TAU;
-    let delay = rho2.sqrt() / SPEED_OF_LIGHT_MPS;
+    // accurate to 1e-15 rad at less than half the cost. Divisions by constants
+    // and by the period are multiplications by reciprocals (the period's is
+    // hoisted out of the loops this is inlined into): two divisions are left,
+    // the arctangent's and the gradient's.
+    let u = super::atan::atan2(dx, dy) * INV_TAU;
+    let delay = rho2.sqrt() * INV_SPEED_OF_LIGHT_S_PER_M;
     let pred0 = tn + p * u + delay;
-    let k = round_fast((t - pred0) / p);
+    let k = round_fast((t - pred0) * (1.0 / p));
     let resid = t - (pred0 + k * p);
-    let c = p / (TAU * rho2);
+    let c = p * INV_TAU / rho2;
     let (gx, gy) = (-c * dy, c * dx);
     (
         resid,

@@ -65,19 +65,47 @@ struct WireHit<'a> {
 
 /// Decodes hit lines against one network, interning emitter ids so that the hot
 /// path allocates once per emitter, not once per hit.
-#[derive(Debug, Default)]
+///
+/// The table follows the emitters alive rather than every one ever seen: an
+/// id that only the table still holds (every hit, window, track and message of
+/// its emitter is gone) is forgotten at the next sweep. A long-lived decoder
+/// (the UDP socket's) would otherwise grow by every vessel that ever passed,
+/// to the hard cap.
+#[derive(Debug)]
 pub struct Decoder {
     emitters: FastMap<Box<str>, EmitterId>,
+    /// The table's size at which the next new id first sweeps it.
+    sweep_at: usize,
 }
 
 /// Interned emitter ids kept at most; past this the table is cleared (ids are
 /// re-interned on their next hit, so nothing is lost but a few allocations).
+/// Reached only when that many emitters are alive at once.
 const MAX_INTERNED: usize = 100_000;
+
+/// The table's size at its first sweep, and the least size a sweep sets for the
+/// next one.
+const FIRST_SWEEP_AT: usize = 1024;
+
+impl Default for Decoder {
+    fn default() -> Self {
+        Self {
+            emitters: FastMap::default(),
+            sweep_at: FIRST_SWEEP_AT,
+        }
+    }
+}
 
 impl Decoder {
     #[must_use]
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Emitter ids in the table now.
+    #[must_use]
+    pub fn interned_emitters(&self) -> usize {
+        self.emitters.len()
     }
 
     /// Decodes one line (without its newline).
@@ -118,12 +146,25 @@ impl Decoder {
         if id.is_empty() || id.len() > MAX_EMITTER_ID_BYTES || id.chars().any(char::is_control) {
             return Err(WireError::BadEmitter);
         }
+        if self.emitters.len() >= self.sweep_at {
+            self.sweep();
+        }
         if self.emitters.len() >= MAX_INTERNED {
             self.emitters.clear();
         }
         let e = EmitterId::new(id);
         self.emitters.insert(id.into(), e.clone());
         Ok(e)
+    }
+
+    /// Forgets the ids that nothing but the table holds, and sets the next
+    /// sweep at twice the ids left: one pass over the table per doubling keeps
+    /// interning O(1) amortised. The table's capacity is cut to that size, so
+    /// with a steady number of emitters alive its memory is steady too.
+    fn sweep(&mut self) {
+        self.emitters.retain(|_, e| e.is_held_elsewhere());
+        self.sweep_at = (2 * self.emitters.len()).max(FIRST_SWEEP_AT);
+        self.emitters.shrink_to(self.sweep_at);
     }
 }
 
@@ -141,6 +182,54 @@ mod tests {
 
     fn network() -> Network {
         Config::embedded_default().expect("default config").network
+    }
+
+    fn line(sensor: &str, emitter: &str) -> Vec<u8> {
+        format!(r#"{{"sensor":"{sensor}","emitter":"{emitter}","t_ns":1}}"#).into_bytes()
+    }
+
+    #[test]
+    fn the_emitter_table_forgets_ids_nothing_else_holds_so_it_follows_the_live_emitters() {
+        let net = network();
+        let sensor = net.ids[0].clone();
+        let mut d = Decoder::new();
+        // Ten thousand emitters, each gone (its hit dropped) before the next.
+        for i in 0..10_000 {
+            let hit = d
+                .decode_line(&line(&sensor, &format!("E-{i}")), &net)
+                .expect("decodes");
+            drop(hit);
+            assert!(
+                d.interned_emitters() <= FIRST_SWEEP_AT,
+                "{i}: {}",
+                d.interned_emitters()
+            );
+        }
+        // Without the sweep the table would hold all ten thousand.
+        assert!(d.emitters.capacity() < 4 * FIRST_SWEEP_AT);
+    }
+
+    #[test]
+    fn an_id_still_held_survives_the_sweeps_and_is_shared_with_its_next_hits() {
+        let net = network();
+        let sensor = net.ids[0].clone();
+        let mut d = Decoder::new();
+        let kept = d
+            .decode_line(&line(&sensor, "E-kept"), &net)
+            .expect("decodes")
+            .emitter;
+        for i in 0..5_000 {
+            let _ = d.decode_line(&line(&sensor, &format!("E-{i}")), &net);
+        }
+        let again = d
+            .decode_line(&line(&sensor, "E-kept"), &net)
+            .expect("decodes")
+            .emitter;
+        assert_eq!(again, kept);
+        assert!(
+            std::ptr::eq(again.as_str(), kept.as_str()),
+            "one allocation"
+        );
     }
 
     #[test]
