@@ -15,6 +15,7 @@ use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
+use prometheus::local::{LocalHistogram, LocalIntCounter};
 use tokio::net::{TcpListener, UdpSocket};
 use tokio::sync::{broadcast, mpsc, watch, Semaphore};
 use tokio::time::Instant;
@@ -24,7 +25,7 @@ use tokio_util::task::TaskTracker;
 use crate::config::Config;
 use crate::engine::{Engine, Snapshot, Step};
 use crate::ingest::{self, HitSender, IngestHit, Transport};
-use crate::metrics::{Metrics, TransportCounters};
+use crate::metrics::Metrics;
 use crate::publish::dto::Views;
 use crate::publish::{self, AppState, EventKind, Snapshots, StreamEvent};
 
@@ -259,8 +260,7 @@ impl App {
                 views: views.clone(),
                 events: self.events.clone(),
                 snapshots: snapshot_tx,
-                counters: Transport::ALL.map(|t| metrics.transport(t)),
-                labels: LabelCaches::default(),
+                local: LocalSeries::new(&metrics),
                 metrics: metrics.clone(),
                 clock,
                 active_reported: 0,
@@ -474,23 +474,66 @@ pub async fn shutdown_signal() {
     }
 }
 
-/// Counters resolved once per label, so the hot path does not hash label sets.
-#[derive(Debug, Default)]
-struct LabelCaches {
-    fixes: HashMap<&'static str, prometheus::IntCounter>,
-    nofixes: HashMap<&'static str, prometheus::IntCounter>,
-    pending: HashMap<&'static str, prometheus::IntCounter>,
-    track_updates: HashMap<&'static str, prometheus::IntCounter>,
+/// One engine's share of the series it touches for every hit, summed in the
+/// engine and added to the shared series after each batch ([`Self::flush`]):
+/// two engines adding to the same atomics for every hit would pass their
+/// cache lines back and forth between the cores. Labelled counters are
+/// resolved once per label, so the hot path does not hash label sets.
+struct LocalSeries {
+    solve_seconds: LocalHistogram,
+    hit_to_publish_seconds: LocalHistogram,
+    fix_drms_meters: LocalHistogram,
+    /// `hits_processed_total` by transport, in `Transport::ALL`'s order.
+    processed: [LocalIntCounter; 3],
+    fixes: HashMap<&'static str, LocalIntCounter>,
+    nofixes: HashMap<&'static str, LocalIntCounter>,
+    pending: HashMap<&'static str, LocalIntCounter>,
+    track_updates: HashMap<&'static str, LocalIntCounter>,
+}
+
+impl LocalSeries {
+    fn new(metrics: &Metrics) -> Self {
+        Self {
+            solve_seconds: metrics.solve_seconds.local(),
+            hit_to_publish_seconds: metrics.hit_to_publish_seconds.local(),
+            fix_drms_meters: metrics.fix_drms_meters.local(),
+            processed: Transport::ALL.map(|t| metrics.transport(t).processed.local()),
+            fixes: HashMap::new(),
+            nofixes: HashMap::new(),
+            pending: HashMap::new(),
+            track_updates: HashMap::new(),
+        }
+    }
+
+    /// Adds what was summed since the last flush to the shared series.
+    fn flush(&self) {
+        self.solve_seconds.flush();
+        self.hit_to_publish_seconds.flush();
+        self.fix_drms_meters.flush();
+        for c in &self.processed {
+            c.flush();
+        }
+        for labelled in [
+            &self.fixes,
+            &self.nofixes,
+            &self.pending,
+            &self.track_updates,
+        ] {
+            for c in labelled.values() {
+                c.flush();
+            }
+        }
+    }
 }
 
 fn cached<'a>(
-    cache: &'a mut HashMap<&'static str, prometheus::IntCounter>,
+    cache: &'a mut HashMap<&'static str, LocalIntCounter>,
     vec: &prometheus::IntCounterVec,
     label: &'static str,
-) -> &'a prometheus::IntCounter {
+) -> &'a LocalIntCounter {
     cache
         .entry(label)
-        .or_insert_with(|| vec.with_label_values(&[label]))
+        .or_insert_with(|| vec.with_label_values(&[label]).local())
 }
 
 fn transport_index(transport: Transport) -> usize {
@@ -506,8 +549,7 @@ struct EngineDriver {
     views: Views,
     events: broadcast::Sender<Arc<StreamEvent>>,
     snapshots: watch::Sender<Arc<Snapshot>>,
-    counters: [TransportCounters; 3],
-    labels: LabelCaches,
+    local: LocalSeries,
     metrics: Metrics,
     clock: Clock,
     /// This shard's share of `vessels_active`, as last added to the gauge.
@@ -565,8 +607,9 @@ impl EngineDriver {
                         let transport = hit.transport;
                         self.handle(hit, wall_ns);
                         // Counted once handled, so "processed" includes its outcome.
-                        self.counters[transport_index(transport)].processed.inc();
+                        self.local.processed[transport_index(transport)].inc();
                     }
+                    self.local.flush();
                     // Under load that never empties the queue, snapshots and
                     // expiry still move on, a step after a batch.
                     if self.stepped_at.elapsed() >= STEP_AFTER_BATCH_GAP {
@@ -601,14 +644,14 @@ impl EngineDriver {
                     .reject(ingest.transport, crate::engine::REASON_AHEAD_OF_CLOCK);
             }
             Step::Pending(p) => {
-                cached(&mut self.labels.pending, &self.metrics.pending, p.reason()).inc();
+                cached(&mut self.local.pending, &self.metrics.pending, p.reason()).inc();
             }
             Step::Fix { emitter, track } => {
-                self.metrics
+                self.local
                     .solve_seconds
                     .observe(started.elapsed().as_secs_f64());
                 cached(
-                    &mut self.labels.track_updates,
+                    &mut self.local.track_updates,
                     &self.metrics.track_updates,
                     track.as_str(),
                 )
@@ -617,12 +660,12 @@ impl EngineDriver {
                     return;
                 };
                 cached(
-                    &mut self.labels.fixes,
+                    &mut self.local.fixes,
                     &self.metrics.fixes,
                     fix.solution.method.as_str(),
                 )
                 .inc();
-                self.metrics.fix_drms_meters.observe(fix.solution.drms_m());
+                self.local.fix_drms_meters.observe(fix.solution.drms_m());
                 if listening {
                     let live = self.engine.track(&emitter);
                     let position = live
@@ -644,19 +687,19 @@ impl EngineDriver {
                         self.send(EventKind::Track, &emitter, position, text);
                     }
                 }
-                self.metrics
+                self.local
                     .hit_to_publish_seconds
                     .observe(ingest.received_at.elapsed().as_secs_f64());
             }
             Step::NoFix { emitter } => {
-                self.metrics
+                self.local
                     .solve_seconds
                     .observe(started.elapsed().as_secs_f64());
                 let Some(nofix) = self.engine.last_nofix(&emitter) else {
                     return;
                 };
                 cached(
-                    &mut self.labels.nofixes,
+                    &mut self.local.nofixes,
                     &self.metrics.nofixes,
                     nofix.error.reason(),
                 )

@@ -10,7 +10,8 @@
 //!   in a local UTM-based plane frame, radar, grouping and solver settings).
 //! - [`geo`]: WGS84 <-> UTM, through `proj4rs`.
 //! - [`wire`]: NDJSON bytes -> [`model::Hit`]s (the plain line by its own
-//!   scanner, everything else by serde_json).
+//!   scanner, everything else by serde_json; emitter ids interned while
+//!   anything still holds them).
 //! - [`auth`]: signed hit lines: the frame, HMAC-SHA256 tags, per-sensor replay
 //!   windows, `[auth]` (pure).
 //! - [`admission`]: token buckets, the capped source table, the rate-limited log
@@ -50,7 +51,9 @@
 //!   `publish::dashboard` serves the operator page at `/` (assets embedded from
 //!   `assets/dashboard/`) and the overlay that the pure `publish::overlay`
 //!   projects to UTM; `[dashboard]` is `config::dashboard`.
-//! - [`metrics`]: every metric name, one registry, served on its own port.
+//! - [`metrics`]: every metric name, one registry, served on its own port (the
+//!   engines add their per-hit series locally and flush them per batch, in
+//!   `app`).
 //! - [`app`]: binds, owns channels, runs the tasks, graceful shutdown.
 //! - [`feed`]: the simulator as a live sensor network (UDP/TCP sender).
 //! - [`loadtest`]: the loopback ingest, latency and memory benchmarks.
