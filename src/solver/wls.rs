@@ -168,9 +168,8 @@ fn residual_and_gradient(o: &Observation, theta: &ParamVec) -> (f64, [f64; NP]) 
     let rho2 = (dx * dx + dy * dy).max(1e-6);
     // A quarter of the solver's time went to libm's atan2; this one is as
     // accurate to 1e-15 rad at less than half the cost. Divisions by constants
-    // and by the period are multiplications by reciprocals (the period's is
-    // hoisted out of the loops this is inlined into): two divisions are left,
-    // the arctangent's and the gradient's.
+    // are multiplications by their reciprocals: three divisions are left (the
+    // arctangent's, the period's reciprocal and the gradient's), of five.
     let u = super::atan::atan2(dx, dy) * INV_TAU;
     let delay = rho2.sqrt() * INV_SPEED_OF_LIGHT_S_PER_M;
     let pred0 = tn + p * u + delay;
