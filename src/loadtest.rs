@@ -332,10 +332,54 @@ pub fn host_line(earlier: Option<CpuTimes>) -> String {
 /// Resident set size of this process, bytes (`VmRSS` of `/proc/self/status`).
 #[must_use]
 pub fn rss_bytes() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = text.lines().find(|l| l.starts_with("VmRSS:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    let mib = Resident::of_self().rss_mib;
+    // kB / 1024 is exact in an f64, and so is the way back.
+    (!mib.is_nan()).then_some((mib * 1024.0 * 1024.0) as u64)
+}
+
+/// A process's resident memory, MiB: all of it, and its anonymous part (the
+/// heap, stacks) against the file-backed and shared part (the binary's pages,
+/// SQLite's shared-memory index), from `/proc/PID/status`. NaN where unread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Resident {
+    pub rss_mib: f64,
+    pub anon_mib: f64,
+    pub file_mib: f64,
+}
+
+impl Resident {
+    /// Of process `pid`.
+    #[must_use]
+    pub fn of(pid: u32) -> Self {
+        Self::read(&pid.to_string())
+    }
+
+    /// Of this process.
+    #[must_use]
+    pub fn of_self() -> Self {
+        Self::read("self")
+    }
+
+    fn read(proc_dir: &str) -> Self {
+        Self::parse(
+            &std::fs::read_to_string(format!("/proc/{proc_dir}/status")).unwrap_or_default(),
+        )
+    }
+
+    fn parse(status: &str) -> Self {
+        let kib = |key: &str| {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(key)?.strip_prefix(':'))
+                .and_then(|rest| rest.split_whitespace().next()?.parse::<f64>().ok())
+                .map_or(f64::NAN, |kb| kb / 1024.0)
+        };
+        Self {
+            rss_mib: kib("VmRSS"),
+            anon_mib: kib("RssAnon"),
+            file_mib: kib("RssFile") + kib("RssShmem"),
+        }
+    }
 }
 
 /// The machine, for the record.
@@ -826,6 +870,16 @@ mod tests {
             percentiles(&v, 1),
             "p50 50.0  p90 90.0  p99 99.0  p99.9 100.0  max 100.0"
         );
+    }
+
+    #[test]
+    fn resident_memory_is_split_into_anonymous_and_file_backed_pages() {
+        let status = "Name:\tbeamfix\nVmRSS:\t  307200 kB\nRssAnon:\t  296960 kB\n\
+                      RssFile:\t    9216 kB\nRssShmem:\t    1024 kB\nVmSwap:\t0 kB\n";
+        let r = Resident::parse(status);
+        assert_eq!((r.rss_mib, r.anon_mib, r.file_mib), (300.0, 290.0, 10.0));
+        let unread = Resident::parse("");
+        assert!(unread.rss_mib.is_nan() && unread.anon_mib.is_nan() && unread.file_mib.is_nan());
     }
 
     #[test]

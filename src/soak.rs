@@ -230,37 +230,6 @@ fn sum_by_label(text: &str, name: &str, label: &str) -> Vec<(String, f64)> {
     out
 }
 
-/// A process's resident memory, MiB: all of it, and its anonymous part (the
-/// heap, stacks) against the file-backed and shared part (the binary's pages,
-/// SQLite's shared-memory index), from `/proc/PID/status`. NaN where unread.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Resident {
-    rss_mib: f64,
-    anon_mib: f64,
-    file_mib: f64,
-}
-
-impl Resident {
-    fn of(pid: u32) -> Self {
-        Self::parse(&std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default())
-    }
-
-    fn parse(status: &str) -> Self {
-        let kib = |key: &str| {
-            status
-                .lines()
-                .find_map(|l| l.strip_prefix(key)?.strip_prefix(':'))
-                .and_then(|rest| rest.split_whitespace().next()?.parse::<f64>().ok())
-                .map_or(f64::NAN, |kb| kb / 1024.0)
-        };
-        Self {
-            rss_mib: kib("VmRSS"),
-            anon_mib: kib("RssAnon"),
-            file_mib: kib("RssFile") + kib("RssShmem"),
-        }
-    }
-}
-
 /// Hits the [`SendLog`] remembers, the oldest forgotten first: 20 s of traffic
 /// at 20,000 hits/s, far longer than any fix takes.
 const SEND_LOG_HITS: usize = 400_000;
@@ -332,7 +301,7 @@ struct Row {
     /// The daemon's own p99, from receiving the hit to publishing its fix: the
     /// bound of its histogram bucket (`beamfix_hit_to_publish_seconds`).
     daemon_p99_ms: f64,
-    rss: Resident,
+    rss: crate::loadtest::Resident,
     /// `beamfix_heap_live_bytes` in MiB: what the daemon's allocator has handed
     /// out and not had back (NaN unless the binary has the `heap-stats`
     /// feature). RSS less this is what the allocator keeps, fragmentation
@@ -642,7 +611,7 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
             p99_from_send_ms: quantile(&from_send, 0.99),
             send_late_p99_ms: quantile(&send_late, 0.99),
             daemon_p99_ms: bucket_quantile(&publish_before, &publish_now, 0.99) * 1e3,
-            rss: Resident::of(pid),
+            rss: crate::loadtest::Resident::of(pid),
             heap_mib: heap_mib(&text),
             steal_pct,
         };
@@ -766,16 +735,6 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn resident_memory_is_split_into_anonymous_and_file_backed_pages() {
-        let status = "Name:\tbeamfix\nVmRSS:\t  307200 kB\nRssAnon:\t  296960 kB\n\
-                      RssFile:\t    9216 kB\nRssShmem:\t    1024 kB\nVmSwap:\t0 kB\n";
-        let r = Resident::parse(status);
-        assert_eq!((r.rss_mib, r.anon_mib, r.file_mib), (300.0, 290.0, 10.0));
-        let unread = Resident::parse("");
-        assert!(unread.rss_mib.is_nan() && unread.anon_mib.is_nan() && unread.file_mib.is_nan());
-    }
 
     #[test]
     fn the_heap_column_reads_the_gauge_and_is_nan_without_it() {
