@@ -332,19 +332,18 @@ pub fn host_line(earlier: Option<CpuTimes>) -> String {
 /// Resident set size of this process, bytes (`VmRSS` of `/proc/self/status`).
 #[must_use]
 pub fn rss_bytes() -> Option<u64> {
-    let mib = Resident::of_self().rss_mib;
-    // kB / 1024 is exact in an f64, and so is the way back.
-    (!mib.is_nan()).then_some((mib * 1024.0 * 1024.0) as u64)
+    Resident::of_self().rss_kib.map(|kib| kib * 1024)
 }
 
-/// A process's resident memory, MiB: all of it, and its anonymous part (the
-/// heap, stacks) against the file-backed and shared part (the binary's pages,
-/// SQLite's shared-memory index), from `/proc/PID/status`. NaN where unread.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A process's resident memory, KiB, from `/proc/PID/status`: all of it, and
+/// its anonymous part (the heap, stacks) against the file-backed and shared
+/// part (the binary's pages, SQLite's shared-memory index). `None` where
+/// unread; the `_mib` readers give NaN there, for tables.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Resident {
-    pub rss_mib: f64,
-    pub anon_mib: f64,
-    pub file_mib: f64,
+    pub rss_kib: Option<u64>,
+    pub anon_kib: Option<u64>,
+    pub file_kib: Option<u64>,
 }
 
 impl Resident {
@@ -371,15 +370,33 @@ impl Resident {
             status
                 .lines()
                 .find_map(|l| l.strip_prefix(key)?.strip_prefix(':'))
-                .and_then(|rest| rest.split_whitespace().next()?.parse::<f64>().ok())
-                .map_or(f64::NAN, |kb| kb / 1024.0)
+                .and_then(|rest| rest.split_whitespace().next()?.parse::<u64>().ok())
         };
         Self {
-            rss_mib: kib("VmRSS"),
-            anon_mib: kib("RssAnon"),
-            file_mib: kib("RssFile") + kib("RssShmem"),
+            rss_kib: kib("VmRSS"),
+            anon_kib: kib("RssAnon"),
+            file_kib: kib("RssFile").zip(kib("RssShmem")).map(|(f, s)| f + s),
         }
     }
+
+    #[must_use]
+    pub fn rss_mib(&self) -> f64 {
+        mib(self.rss_kib)
+    }
+
+    #[must_use]
+    pub fn anon_mib(&self) -> f64 {
+        mib(self.anon_kib)
+    }
+
+    #[must_use]
+    pub fn file_mib(&self) -> f64 {
+        mib(self.file_kib)
+    }
+}
+
+fn mib(kib: Option<u64>) -> f64 {
+    kib.map_or(f64::NAN, |k| k as f64 / 1024.0)
 }
 
 /// The machine, for the record.
@@ -877,9 +894,22 @@ mod tests {
         let status = "Name:\tbeamfix\nVmRSS:\t  307200 kB\nRssAnon:\t  296960 kB\n\
                       RssFile:\t    9216 kB\nRssShmem:\t    1024 kB\nVmSwap:\t0 kB\n";
         let r = Resident::parse(status);
-        assert_eq!((r.rss_mib, r.anon_mib, r.file_mib), (300.0, 290.0, 10.0));
+        assert_eq!(
+            (r.rss_kib, r.anon_kib, r.file_kib),
+            (Some(307_200), Some(296_960), Some(10_240))
+        );
+        assert_eq!(
+            (r.rss_mib(), r.anon_mib(), r.file_mib()),
+            (300.0, 290.0, 10.0)
+        );
         let unread = Resident::parse("");
-        assert!(unread.rss_mib.is_nan() && unread.anon_mib.is_nan() && unread.file_mib.is_nan());
+        assert_eq!(
+            (unread.rss_kib, unread.anon_kib, unread.file_kib),
+            (None, None, None)
+        );
+        assert!(
+            unread.rss_mib().is_nan() && unread.anon_mib().is_nan() && unread.file_mib().is_nan()
+        );
     }
 
     #[test]

@@ -11,6 +11,9 @@ use std::sync::Arc;
 /// the standard hasher, and nothing written out depends on it.
 pub type FastMap<K, V> = std::collections::HashMap<K, V, foldhash::fast::RandomState>;
 
+/// The hash set of the per-hit path, with [`FastMap`]'s hasher.
+pub type FastSet<K> = std::collections::HashSet<K, foldhash::fast::RandomState>;
+
 /// Index of a sensor in the network's [`crate::config::Network`]; cheap to copy and
 /// compare, so the hot path never touches sensor id strings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -47,6 +50,14 @@ impl EmitterId {
     #[must_use]
     pub fn is_held_elsewhere(&self) -> bool {
         Arc::strong_count(&self.0) > 1
+    }
+}
+
+/// An id is looked up by its text (the wire decoder's interning set): it hashes
+/// and compares as its `str`, as `Arc<str>` does.
+impl std::borrow::Borrow<str> for EmitterId {
+    fn borrow(&self) -> &str {
+        &self.0
     }
 }
 

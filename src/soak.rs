@@ -348,9 +348,9 @@ impl Row {
             format!("{:.2}", self.p99_from_send_ms),
             format!("{:.2}", self.send_late_p99_ms),
             format!("{:.2}", self.daemon_p99_ms),
-            format!("{:.1}", self.rss.rss_mib),
-            format!("{:.1}", self.rss.anon_mib),
-            format!("{:.1}", self.rss.file_mib),
+            format!("{:.1}", self.rss.rss_mib()),
+            format!("{:.1}", self.rss.anon_mib()),
+            format!("{:.1}", self.rss.file_mib()),
             format!("{:.1}", self.heap_mib),
             format!("{:.1}", self.steal_pct),
         ]
@@ -650,8 +650,8 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     all_latencies.sort_by(f64::total_cmp);
     all_from_send.sort_by(f64::total_cmp);
     all_send_late.sort_by(f64::total_cmp);
-    let rss: Vec<f64> = rows.iter().map(|r| r.rss.rss_mib).collect();
-    let warm = rows.get(1).map_or(f64::NAN, |r| r.rss.rss_mib);
+    let rss: Vec<f64> = rows.iter().map(|r| r.rss.rss_mib()).collect();
+    let warm = rows.get(1).map_or(f64::NAN, |r| r.rss.rss_mib());
     println!();
     println!(
         "offered {} hits, processed {}, rejected {}, lost {} ({:.4} %: {} in the kernel's UDP buffer, \
@@ -693,14 +693,14 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
          max {:.1} MiB; daemon exit {status}",
         rss.first().copied().unwrap_or(f64::NAN),
         warm,
-        last.rss.rss_mib,
+        last.rss.rss_mib(),
         rss.iter().copied().fold(f64::NAN, f64::max)
     );
-    let anon: Vec<f64> = rows.iter().map(|r| r.rss.anon_mib).collect();
+    let anon: Vec<f64> = rows.iter().map(|r| r.rss.anon_mib()).collect();
     println!(
         "daemon anonymous RSS: {:.1} MiB at the second interval, {:.1} MiB at the end, max {:.1} MiB",
-        rows.get(1).map_or(f64::NAN, |r| r.rss.anon_mib),
-        last.rss.anon_mib,
+        rows.get(1).map_or(f64::NAN, |r| r.rss.anon_mib()),
+        last.rss.anon_mib(),
         anon.iter().copied().fold(f64::NAN, f64::max)
     );
     let heap: Vec<f64> = rows.iter().map(|r| r.heap_mib).collect();

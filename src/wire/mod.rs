@@ -9,7 +9,7 @@ use std::borrow::Cow;
 use serde::Deserialize;
 
 use crate::config::Network;
-use crate::model::{EmitterId, FastMap, Hit};
+use crate::model::{EmitterId, FastSet, Hit};
 
 mod scan;
 
@@ -73,7 +73,8 @@ struct WireHit<'a> {
 /// to the hard cap.
 #[derive(Debug)]
 pub struct Decoder {
-    emitters: FastMap<Box<str>, EmitterId>,
+    /// The interned ids, looked up by their text.
+    emitters: FastSet<EmitterId>,
     /// The table's size at which the next new id first sweeps it.
     sweep_at: usize,
 }
@@ -90,7 +91,7 @@ const FIRST_SWEEP_AT: usize = 1024;
 impl Default for Decoder {
     fn default() -> Self {
         Self {
-            emitters: FastMap::default(),
+            emitters: FastSet::default(),
             sweep_at: FIRST_SWEEP_AT,
         }
     }
@@ -153,7 +154,7 @@ impl Decoder {
             self.emitters.clear();
         }
         let e = EmitterId::new(id);
-        self.emitters.insert(id.into(), e.clone());
+        self.emitters.insert(e.clone());
         Ok(e)
     }
 
@@ -162,7 +163,7 @@ impl Decoder {
     /// interning O(1) amortised. The table's capacity is cut to that size, so
     /// with a steady number of emitters alive its memory is steady too.
     fn sweep(&mut self) {
-        self.emitters.retain(|_, e| e.is_held_elsewhere());
+        self.emitters.retain(EmitterId::is_held_elsewhere);
         self.sweep_at = (2 * self.emitters.len()).max(FIRST_SWEEP_AT);
         self.emitters.shrink_to(self.sweep_at);
     }
