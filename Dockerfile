@@ -14,6 +14,10 @@
 FROM rust:1.95-bookworm AS build
 WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
+# The x86-64-v3 build flags (docs/build.md); for an older CPU, pass
+# --build-arg BEAMFIX_RUSTFLAGS="-C target-cpu=x86-64", which replaces them.
+COPY .cargo ./.cargo
+ARG BEAMFIX_RUSTFLAGS=
 COPY src ./src
 COPY assets ./assets
 COPY config ./config
@@ -22,7 +26,7 @@ COPY examples ./examples
 # BuildKit caches keep the registry and the target directory between builds.
 RUN --mount=type=cache,target=/usr/local/cargo/registry \
     --mount=type=cache,target=/src/target \
-    cargo build --release --locked --bin beamfix \
+    ${BEAMFIX_RUSTFLAGS:+env RUSTFLAGS="$BEAMFIX_RUSTFLAGS"} cargo build --release --locked --bin beamfix \
     && install -D -m 0755 target/release/beamfix /out/beamfix
 
 FROM debian:bookworm-slim AS runtime

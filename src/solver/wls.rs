@@ -191,11 +191,25 @@ fn residual_and_gradient(o: &Observation, theta: &ParamVec) -> (f64, [f64; NP]) 
     )
 }
 
-/// Rounds to the nearest integer (ties to even) for |x| < 2^51 by the
-/// add-and-subtract trick: `f64::round` compiles to a library call on baseline
-/// x86-64, and this sits in the innermost loop.
+/// Rounds to the nearest integer, ties to even. With SSE4.1 (in the x86-64-v3
+/// build, `.cargo/config.toml`) `f64::round_ties_even` is one `roundsd`; without
+/// it, it is a library call in the innermost loop, and [`round_portable`]
+/// stands in for it.
 #[inline]
 fn round_fast(x: f64) -> f64 {
+    if cfg!(target_feature = "sse4.1") {
+        x.round_ties_even()
+    } else {
+        round_portable(x)
+    }
+}
+
+/// [`f64::round_ties_even`] by the add-and-subtract trick, without a library
+/// call on baseline x86-64: exact for |x| < 4e15 (under 2^52, where a double
+/// still has a fractional bit); beyond, `f64::round`, which differs only on
+/// ties, and no value of this solver gets there.
+#[inline]
+fn round_portable(x: f64) -> f64 {
     const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
     if x.abs() < 4.0e15 {
         (x + MAGIC) - MAGIC
@@ -1594,6 +1608,33 @@ mod tests {
     use super::*;
     use crate::evaluate;
     use crate::sim::track::Track;
+
+    #[test]
+    fn both_roundings_round_half_to_even_as_the_standard_library_does() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            1.5,
+            2.5,
+            -0.5,
+            -1.5,
+            -2.5,
+            0.499_999_999_999_999_94,
+            1e-300,
+            -3.7,
+            123_456.5,
+            2.0e15 + 0.5,
+            3.9e15,
+            -3.9e15,
+        ];
+        // Residuals over periods, as the solver rounds them.
+        xs.extend((0..2000).map(|i| (f64::from(i) - 1000.0) * 0.001_234_567 * 7.3));
+        for x in xs {
+            assert_eq!(round_portable(x), x.round_ties_even(), "{x}");
+            assert_eq!(round_fast(x), x.round_ties_even(), "{x}");
+        }
+    }
 
     #[test]
     fn a_model_that_holds_the_period_starts_at_the_windows_not_the_hints() {
