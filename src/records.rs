@@ -128,6 +128,14 @@ fn push_str_contents(out: &mut Vec<u8>, s: &str) {
     out.remove(start);
 }
 
+/// Appends one of beamfix's own labels (the `&'static str` fields: a record
+/// type, method, motion or reason, of letters and `_`), which JSON never
+/// escapes, without the check [`push_str_contents`] makes for text from outside.
+fn push_own_label(out: &mut Vec<u8>, label: &'static str) {
+    debug_assert!(!needs_escape(label.as_bytes()), "{label:?}");
+    out.extend_from_slice(label.as_bytes());
+}
+
 /// Appends `v` as serde_json writes an f64: the shortest round-trip digits from
 /// `zmij`, and `null` when it is not finite.
 fn push_f64(out: &mut Vec<u8>, v: f64) {
@@ -166,7 +174,7 @@ impl FixRecord<'_> {
     /// The record's object without its closing brace.
     fn write_fields(&self, out: &mut Vec<u8>) {
         out.extend_from_slice(br#"{"type":""#);
-        push_str_contents(out, self.kind);
+        push_own_label(out, self.kind);
         out.extend_from_slice(br#"","emitter":""#);
         push_str_contents(out, self.emitter);
         out.extend_from_slice(br#"","t_ns":"#);
@@ -198,9 +206,9 @@ impl FixRecord<'_> {
             out.push(b'"');
         }
         out.extend_from_slice(br#"],"method":""#);
-        push_str_contents(out, self.method);
+        push_own_label(out, self.method);
         out.extend_from_slice(br#"","motion":""#);
-        push_str_contents(out, self.motion);
+        push_own_label(out, self.motion);
         out.push(b'"');
         if let Some(v) = self.sog_mps {
             out.extend_from_slice(br#","sog_mps":"#);
@@ -243,7 +251,7 @@ impl FixRecord<'_> {
                 push_int(out, x.t_ns);
                 if let Some(reason) = x.reason {
                     out.extend_from_slice(br#","reason":""#);
-                    push_str_contents(out, reason);
+                    push_own_label(out, reason);
                     out.push(b'"');
                 }
                 out.push(b'}');
