@@ -213,7 +213,7 @@ impl SensorKey {
     /// A key from hex digits (as in the config file).
     pub fn from_hex(hex: &str) -> Result<Self, KeyError> {
         let hex = hex.trim().as_bytes();
-        if hex.len() % 2 != 0 {
+        if !hex.len().is_multiple_of(2) {
             return Err(KeyError::NotHex);
         }
         let mut bytes = vec![0_u8; hex.len() / 2];

@@ -122,7 +122,7 @@ impl AntennaRate {
         } else {
             ANTENNA_SAMPLE_EVERY
         };
-        self.information == 0.0 || self.windows % every == 0
+        self.information == 0.0 || self.windows.is_multiple_of(every)
     }
 
     fn prior(&self) -> Option<RatePrior> {
