@@ -192,29 +192,31 @@ fn residual_and_gradient(o: &Observation, theta: &ParamVec) -> (f64, [f64; NP]) 
 }
 
 /// Rounds to the nearest integer, ties to even. With SSE4.1 (in the x86-64-v3
-/// build, `.cargo/config.toml`) `f64::round_ties_even` is one `roundsd`; without
-/// it, it is a library call in the innermost loop, and [`round_portable`]
-/// stands in for it.
+/// build, `.cargo/config.toml`) `f64::round_ties_even` is one `roundsd`, and on
+/// aarch64 one `frintn`; on baseline x86-64 it is a library call in the
+/// innermost loop, and [`round_portable`] stands in for it.
 #[inline]
 fn round_fast(x: f64) -> f64 {
-    if cfg!(target_feature = "sse4.1") {
+    if cfg!(any(target_feature = "sse4.1", target_arch = "aarch64")) {
         x.round_ties_even()
     } else {
         round_portable(x)
     }
 }
 
-/// [`f64::round_ties_even`] by the add-and-subtract trick, without a library
-/// call on baseline x86-64: exact for |x| < 4e15 (under 2^52, where a double
-/// still has a fractional bit); beyond, `f64::round`, which differs only on
-/// ties, and no value of this solver gets there.
+/// [`f64::round_ties_even`] without a library call, by the add-and-subtract
+/// trick: below 2^52 in magnitude, adding 2^52 of the same sign leaves no
+/// fractional bits, so the addition rounds (ties to even) and the subtraction
+/// is exact. From 2^52 on, every double is a whole number. The one difference:
+/// a result of zero is always +0.
 #[inline]
 fn round_portable(x: f64) -> f64 {
-    const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
-    if x.abs() < 4.0e15 {
-        (x + MAGIC) - MAGIC
+    const TWO_52: f64 = 4_503_599_627_370_496.0;
+    if x.abs() < TWO_52 {
+        let shift = TWO_52.copysign(x);
+        (x + shift) - shift
     } else {
-        x.round()
+        x
     }
 }
 
@@ -1610,10 +1612,12 @@ mod tests {
     use crate::sim::track::Track;
 
     #[test]
-    fn both_roundings_round_half_to_even_as_the_standard_library_does() {
+    fn the_portable_rounding_rounds_half_to_even_as_the_standard_library_does() {
+        let two_51 = 2_251_799_813_685_248.0_f64;
+        let two_52 = 2.0 * two_51;
         let mut xs = vec![
             0.0,
-            -0.0,
+            -0.3,
             0.5,
             1.5,
             2.5,
@@ -1624,15 +1628,26 @@ mod tests {
             1e-300,
             -3.7,
             123_456.5,
-            2.0e15 + 0.5,
-            3.9e15,
-            -3.9e15,
+            // Where a trick with a fixed offset of 1.5 * 2^52 goes wrong.
+            two_51 + 1.0,
+            two_51 + 0.5,
+            -(two_51 + 0.5),
+            3.9e15 + 1.0,
+            two_52 - 0.5,
+            -(two_52 - 1.5),
+            two_52 + 2.0,
+            -1e300,
+            f64::INFINITY,
         ];
         // Residuals over periods, as the solver rounds them.
         xs.extend((0..2000).map(|i| (f64::from(i) - 1000.0) * 0.001_234_567 * 7.3));
         for x in xs {
-            assert_eq!(round_portable(x), x.round_ties_even(), "{x}");
-            assert_eq!(round_fast(x), x.round_ties_even(), "{x}");
+            let (got, want) = (round_portable(x), x.round_ties_even());
+            // Equal, and bit for bit but for the sign of a zero.
+            assert!(
+                got == want && (want == 0.0 || got.to_bits() == want.to_bits()),
+                "{x}: {got} against {want}"
+            );
         }
     }
 
