@@ -230,6 +230,29 @@ fn sum_by_label(text: &str, name: &str, label: &str) -> Vec<(String, f64)> {
     out
 }
 
+/// One memory column over the run, MiB: after the first interval, the second
+/// (the warm-up's end), the last, and the largest (NaN where no row has one).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Course {
+    first: f64,
+    second: f64,
+    last: f64,
+    max: f64,
+}
+
+impl Course {
+    fn of<R>(rows: &[R], column: impl Fn(&R) -> f64) -> Self {
+        let at = |row: Option<&R>| row.map_or(f64::NAN, &column);
+        Self {
+            first: at(rows.first()),
+            second: at(rows.get(1)),
+            last: at(rows.last()),
+            // `f64::max` skips NaN: the largest of the values read.
+            max: rows.iter().map(&column).fold(f64::NAN, f64::max),
+        }
+    }
+}
+
 /// Hits the [`SendLog`] remembers, the oldest forgotten first: 20 s of traffic
 /// at 20,000 hits/s, far longer than any fix takes.
 const SEND_LOG_HITS: usize = 400_000;
@@ -650,8 +673,6 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     all_latencies.sort_by(f64::total_cmp);
     all_from_send.sort_by(f64::total_cmp);
     all_send_late.sort_by(f64::total_cmp);
-    let rss: Vec<f64> = rows.iter().map(|r| r.rss.rss_mib()).collect();
-    let warm = rows.get(1).map_or(f64::NAN, |r| r.rss.rss_mib());
     println!();
     println!(
         "offered {} hits, processed {}, rejected {}, lost {} ({:.4} %: {} in the kernel's UDP buffer, \
@@ -688,28 +709,22 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         quantile(&all_send_late, 0.99),
         all_send_late.last().copied().unwrap_or(f64::NAN)
     );
+    let rss = Course::of(&rows, |r| r.rss.rss_mib());
     println!(
         "daemon RSS: {:.1} MiB after the first interval, {:.1} MiB at the second, {:.1} MiB at the end, \
          max {:.1} MiB; daemon exit {status}",
-        rss.first().copied().unwrap_or(f64::NAN),
-        warm,
-        last.rss.rss_mib(),
-        rss.iter().copied().fold(f64::NAN, f64::max)
+        rss.first, rss.second, rss.last, rss.max
     );
-    let anon: Vec<f64> = rows.iter().map(|r| r.rss.anon_mib()).collect();
+    let anon = Course::of(&rows, |r| r.rss.anon_mib());
     println!(
         "daemon anonymous RSS: {:.1} MiB at the second interval, {:.1} MiB at the end, max {:.1} MiB",
-        rows.get(1).map_or(f64::NAN, |r| r.rss.anon_mib()),
-        last.rss.anon_mib(),
-        anon.iter().copied().fold(f64::NAN, f64::max)
+        anon.second, anon.last, anon.max
     );
-    let heap: Vec<f64> = rows.iter().map(|r| r.heap_mib).collect();
-    if heap.iter().any(|h| !h.is_nan()) {
+    let heap = Course::of(&rows, |r| r.heap_mib);
+    if !heap.max.is_nan() {
         println!(
             "daemon live heap (heap-stats): {:.1} MiB at the second interval, {:.1} MiB at the end, max {:.1} MiB",
-            rows.get(1).map_or(f64::NAN, |r| r.heap_mib),
-            last.heap_mib,
-            heap.iter().copied().fold(f64::NAN, f64::max)
+            heap.second, heap.last, heap.max
         );
     }
     let rejected: Vec<String> = sum_by_label(&last_text, "beamfix_hits_rejected_total", "reason")
@@ -735,6 +750,27 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_memory_column_is_summed_up_by_its_first_second_last_and_largest_reading() {
+        let mib = [100.0, 150.0, f64::NAN, 320.0, 310.0];
+        assert_eq!(
+            Course::of(&mib, |m| *m),
+            Course {
+                first: 100.0,
+                second: 150.0,
+                last: 310.0,
+                max: 320.0
+            }
+        );
+        // A column no row has (the heap without `heap-stats`) is NaN throughout.
+        let none = Course::of(&[f64::NAN; 3], |m| *m);
+        assert!(
+            none.first.is_nan() && none.second.is_nan() && none.last.is_nan() && none.max.is_nan()
+        );
+        let one = Course::of(&[7.0], |m| *m);
+        assert!(one.second.is_nan() && one.max == 7.0);
+    }
 
     #[test]
     fn the_heap_column_reads_the_gauge_and_is_nan_without_it() {
