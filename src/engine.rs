@@ -7,7 +7,6 @@
 //! nothing here locks. Process time (`now_ns`) is an argument; data time is the
 //! hits' own.
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use crate::config::Config;
@@ -67,8 +66,11 @@ struct VesselState {
     queued_ns: i64,
 }
 
-/// Every vessel of a snapshot, by emitter id.
-pub type VesselMap = BTreeMap<EmitterId, Arc<VesselSnapshot>>;
+/// Every vessel of a snapshot, by emitter id. A hash map: a snapshot round
+/// writes every vessel that changed, twice (`SnapshotMaps::lag`), and a B-tree
+/// of string keys spent most of the round comparing ids. Listings sort
+/// ([`Snapshot::vessels_by_emitter`]).
+pub type VesselMap = FastMap<EmitterId, Arc<VesselSnapshot>>;
 
 /// The snapshot maps of [`Engine::snapshot_step`]: the published one, the spare
 /// it replaced, and the round under way.
@@ -104,7 +106,7 @@ impl SnapshotMaps {
             .and_then(|s| Arc::try_unwrap(s.vessels).ok());
         self.building = Some(spare.unwrap_or_else(|| {
             if self.predecessor_empty {
-                return VesselMap::new();
+                return VesselMap::default();
             }
             self.lag.clear();
             if !self.published.is_empty() {
@@ -166,9 +168,19 @@ impl TrackSnapshot {
 pub struct Snapshot {
     /// Process time the snapshot was taken, ns.
     pub taken_at_ns: i64,
-    /// By emitter id (cheap to clone: the ids are shared).
+    /// By emitter id (cheap to clone: the ids are shared), in no order.
     pub vessels: Arc<VesselMap>,
     pub sensors: Vec<SensorView>,
+}
+
+impl Snapshot {
+    /// The vessels in the order listings give them: by emitter id.
+    #[must_use]
+    pub fn vessels_by_emitter(&self) -> Vec<&VesselSnapshot> {
+        let mut vessels: Vec<&VesselSnapshot> = self.vessels.values().map(AsRef::as_ref).collect();
+        vessels.sort_unstable_by(|a, b| a.emitter.cmp(&b.emitter));
+        vessels
+    }
 }
 
 /// One view of the snapshots of every engine shard: their vessels are disjoint
@@ -179,7 +191,8 @@ pub fn merge(parts: &[Arc<Snapshot>]) -> Arc<Snapshot> {
         [] => Arc::default(),
         [one] => one.clone(),
         [first, rest @ ..] => {
-            let mut vessels = BTreeMap::clone(&first.vessels);
+            let mut vessels = VesselMap::clone(&first.vessels);
+            vessels.reserve(rest.iter().map(|p| p.vessels.len()).sum());
             for part in rest {
                 for (k, v) in part.vessels.iter() {
                     vessels.insert(k.clone(), v.clone());
@@ -578,6 +591,21 @@ mod tests {
     }
 
     #[test]
+    fn a_snapshot_lists_its_vessels_by_emitter_id() {
+        let (_, mut engine) = fed_rhine();
+        let snap = engine.snapshot(0);
+        let listed: Vec<&str> = snap
+            .vessels_by_emitter()
+            .iter()
+            .map(|v| v.emitter.as_str())
+            .collect();
+        let mut expected: Vec<&str> = snap.vessels.keys().map(EmitterId::as_str).collect();
+        expected.sort_unstable();
+        assert_eq!(listed.len(), 3);
+        assert_eq!(listed, expected);
+    }
+
+    #[test]
     fn a_hit_from_the_future_is_rejected_and_does_not_block_its_emitter() {
         let (config, hits) = rhine();
         let mut engine = Engine::new(config);
@@ -689,11 +717,11 @@ mod tests {
 
     /// What a snapshot says of each vessel, to compare two.
     fn summary(s: &Snapshot) -> Vec<(EmitterId, u64, u64, Option<u64>)> {
-        s.vessels
-            .iter()
-            .map(|(e, v)| {
+        s.vessels_by_emitter()
+            .into_iter()
+            .map(|v| {
                 (
-                    e.clone(),
+                    v.emitter.clone(),
                     v.fixes,
                     v.nofixes,
                     v.track.as_ref().map(|t| t.updates),

@@ -650,7 +650,9 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
         let epoch = Instant::now();
         // The client records each fix's arrival; latencies are computed after.
         let client = tokio::spawn(async move {
-            let mut arrivals: Vec<(String, i64, u64)> = Vec::new();
+            // Reserved at once: growing it (a copy of megabytes and fresh pages)
+            // would stall the runtime worker the daemon's tasks share.
+            let mut arrivals: Vec<(String, i64, u64)> = Vec::with_capacity(n_hits);
             let mut missed = 0_u64;
             while let Some(Ok(msg)) = ws.next().await {
                 let tokio_tungstenite::tungstenite::Message::Text(text) = msg else {

@@ -295,8 +295,8 @@ impl Views {
     #[must_use]
     pub fn snapshot_message(&self, snap: &Snapshot, filter: &Filter, now_ns: i64) -> String {
         let vessels: Vec<VesselRecord<'_>> = snap
-            .vessels
-            .values()
+            .vessels_by_emitter()
+            .into_iter()
             .filter(|v| filter.matches(v.emitter.as_str(), self.vessel_position(v)))
             .map(|v| self.vessel_record(v, now_ns))
             .collect();

@@ -16,7 +16,6 @@ use tokio::time::Instant;
 use super::error::ApiError;
 use super::subscription::Filter;
 use super::{AppState, OPENAPI_JSON};
-use crate::engine::VesselSnapshot;
 use crate::ingest::{LineDecoder, Transport};
 use crate::metrics::reason;
 use crate::model::EmitterId;
@@ -94,12 +93,8 @@ fn list_vessels(state: &AppState, q: &ListQuery, default: Format) -> Result<Resp
     let snap = state.snapshots.latest();
     let now_ns = state.clock.now_ns();
     let views = &state.views;
-    let selected: Vec<&VesselSnapshot> = snap
-        .vessels
-        .values()
-        .map(AsRef::as_ref)
-        .filter(|v| filter.matches(v.emitter.as_str(), views.vessel_position(v)))
-        .collect();
+    let mut selected = snap.vessels_by_emitter();
+    selected.retain(|v| filter.matches(v.emitter.as_str(), views.vessel_position(v)));
     Ok(match format {
         Format::GeoJson => geojson(views.vessels_geojson(&selected, now_ns)),
         Format::Json => {
