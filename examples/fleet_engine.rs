@@ -3,13 +3,16 @@
 //! solving, tracking, sensor status) on one thread, and prints the hits, fixes
 //! and no-fixes and the wall-clock time. What one engine thread costs per hit,
 //! without the sockets, the queue or the JSON; for instruction counts, which a
-//! noisy machine does not change, run it under callgrind:
+//! noisy machine does not change, run it under callgrind, built at the baseline
+//! CPU level (valgrind 3.19 stops the x86-64-v3 build in the tracker with
+//! SIGILL: docs/build.md, "Valgrind"):
 //!
 //! ```sh
-//! cargo build --release --example fleet_engine
+//! CARGO_TARGET_DIR=/tmp/tbase RUSTFLAGS="-C target-cpu=x86-64" \
+//!     cargo build --release --example fleet_engine
 //! valgrind --tool=callgrind --collect-atstart=no \
-//!     --toggle-collect='beamfix::engine::Engine::push' \
-//!     target/release/examples/fleet_engine [vessels] [data_s]   # Collected / hits
+//!     --toggle-collect='*Engine*push*' \
+//!     /tmp/tbase/release/examples/fleet_engine [vessels] [data_s]   # Collected / hits
 //! ```
 
 use std::sync::Arc;

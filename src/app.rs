@@ -621,7 +621,11 @@ impl EngineDriver {
                     }
                 }
                 () = std::future::ready(()), if self.expire_more => self.expire(),
-                () = std::future::ready(()), if self.snapshot_due => self.snapshot_step(),
+                // Paced like the steps after batches, so a round of thousands
+                // of vessels does not hold a core for milliseconds on end while
+                // the socket tasks and the other engines wait for one.
+                () = tokio::time::sleep_until(self.stepped_at + STEP_AFTER_BATCH_GAP),
+                    if self.snapshot_due => self.snapshot_step(),
             }
         }
         let last = self.engine.snapshot(self.clock.now_ns());
