@@ -38,11 +38,16 @@ const SNAPSHOT_STEP_VESSELS: usize = 32;
 /// How often the gauges spanning every shard are set (from a merge of the
 /// shards' sensor views).
 const STATUS_EVERY: Duration = Duration::from_secs(1);
-/// Under hits that never leave an engine's queue empty, a batch is followed by
-/// one snapshot or expiry step once this long has passed since the last step:
-/// one step per batch at most, so under saturation a snapshot round of
-/// thousands of vessels spans several snapshot intervals, and the REST view is
-/// that much older, rather than the hits waiting for it.
+/// A snapshot step follows the last step by at least this long, and under hits
+/// that never leave an engine's queue empty, so does an expiry step: one step
+/// per batch at most, so under saturation a snapshot round of thousands of
+/// vessels spans several snapshot intervals, and the REST view is that much
+/// older, rather than the hits waiting for it. Idle, a round's steps are paced
+/// the same (tokio's timer rounds up to its millisecond, so 500 to 1,000 steps
+/// of [`SNAPSHOT_STEP_VESSELS`] a second): back to back, a round of thousands
+/// of changed vessels held a core for milliseconds, and the other engine and
+/// the socket tasks waited for the other core (docs/performance.md,
+/// thirteenth session).
 const STEP_AFTER_BATCH_GAP: Duration = Duration::from_millis(1);
 /// How often silent vessels and emitters are expired (public for
 /// `tests/heap.rs`, which drives an engine at the daemon's cadence).
@@ -589,8 +594,9 @@ impl EngineDriver {
             tokio::select! {
                 // In this order: the timers (the snapshot tick only sets a flag;
                 // the expiry tick takes one expiry step), then hits, then a
-                // snapshot or expiry step. So a step runs when no hit is queued,
-                // and otherwise only after a batch, once STEP_AFTER_BATCH_GAP has
+                // snapshot or expiry step. So a step runs when no hit is queued
+                // (a snapshot step once STEP_AFTER_BATCH_GAP has passed since the
+                // last), and otherwise only after a batch, once that gap has
                 // passed, or on the expiry tick. (Taken in random turns, a
                 // snapshot round's steps, milliseconds of them back to back, held
                 // the hits that came meanwhile: the daemon's latency tail,
@@ -621,9 +627,6 @@ impl EngineDriver {
                     }
                 }
                 () = std::future::ready(()), if self.expire_more => self.expire(),
-                // Paced like the steps after batches, so a round of thousands
-                // of vessels does not hold a core for milliseconds on end while
-                // the socket tasks and the other engines wait for one.
                 () = tokio::time::sleep_until(self.stepped_at + STEP_AFTER_BATCH_GAP),
                     if self.snapshot_due => self.snapshot_step(),
             }
