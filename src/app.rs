@@ -591,6 +591,7 @@ impl EngineDriver {
         let mut expire_tick = tokio::time::interval(EXPIRE_EVERY);
         expire_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         loop {
+            let next_step_at = self.stepped_at + STEP_AFTER_BATCH_GAP;
             tokio::select! {
                 // In this order: the timers (the snapshot tick only sets a flag;
                 // the expiry tick takes one expiry step), then hits, then a
@@ -627,7 +628,9 @@ impl EngineDriver {
                     }
                 }
                 () = std::future::ready(()), if self.expire_more => self.expire(),
-                () = tokio::time::sleep_until(self.stepped_at + STEP_AFTER_BATCH_GAP),
+                // (An async block, so that the timer is made only when the
+                // branch is enabled: select! builds every branch's future.)
+                () = async move { tokio::time::sleep_until(next_step_at).await },
                     if self.snapshot_due => self.snapshot_step(),
             }
         }

@@ -592,16 +592,35 @@ mod tests {
 
     #[test]
     fn a_snapshot_lists_its_vessels_by_emitter_id() {
-        let (_, mut engine) = fed_rhine();
-        let snap = engine.snapshot(0);
+        // Enough vessels that the map's own order is not sorted by chance.
+        let ids: Vec<String> = (0..64).rev().map(|i| format!("E-{i:03}")).collect();
+        let vessels: VesselMap = ids
+            .iter()
+            .map(|id| {
+                let emitter = EmitterId::new(id);
+                let v = VesselSnapshot {
+                    emitter: emitter.clone(),
+                    last_fix: None,
+                    last_nofix: None,
+                    fixes: 0,
+                    nofixes: 0,
+                    track: None,
+                };
+                (emitter, Arc::new(v))
+            })
+            .collect();
+        let snap = Snapshot {
+            taken_at_ns: 0,
+            vessels: Arc::new(vessels),
+            sensors: Vec::new(),
+        };
         let listed: Vec<&str> = snap
             .vessels_by_emitter()
             .iter()
             .map(|v| v.emitter.as_str())
             .collect();
-        let mut expected: Vec<&str> = snap.vessels.keys().map(EmitterId::as_str).collect();
+        let mut expected: Vec<&str> = ids.iter().map(String::as_str).collect();
         expected.sort_unstable();
-        assert_eq!(listed.len(), 3);
         assert_eq!(listed, expected);
     }
 
