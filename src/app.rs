@@ -38,16 +38,18 @@ const SNAPSHOT_STEP_VESSELS: usize = 32;
 /// How often the gauges spanning every shard are set (from a merge of the
 /// shards' sensor views).
 const STATUS_EVERY: Duration = Duration::from_secs(1);
-/// A snapshot step follows the last step by at least this long, and under hits
-/// that never leave an engine's queue empty, so does an expiry step: one step
-/// per batch at most, so under saturation a snapshot round of thousands of
-/// vessels spans several snapshot intervals, and the REST view is that much
-/// older, rather than the hits waiting for it. Idle, a round's steps are paced
-/// the same (tokio's timer rounds up to its millisecond, so 500 to 1,000 steps
-/// of [`SNAPSHOT_STEP_VESSELS`] a second): back to back, a round of thousands
-/// of changed vessels held a core for milliseconds, and the other engine and
-/// the socket tasks waited for the other core (docs/performance.md,
-/// thirteenth session).
+/// A snapshot or expiry step follows the last step by at least this long (the
+/// expiry tick's own step aside). Under hits that never leave an engine's
+/// queue empty that is one step per batch at most, so under saturation a
+/// snapshot round of thousands of vessels spans several snapshot intervals,
+/// and the REST view is that much older, rather than the hits waiting for it.
+/// Idle, the steps are paced the same (tokio's timer rounds up to its
+/// millisecond, so 500 to 1,000 steps a second): back to back, a snapshot
+/// round of thousands of changed vessels held a core for milliseconds, and the
+/// other engine and the socket tasks waited for the other core
+/// (docs/performance.md, thirteenth session); a fleet expiring at once (33
+/// steps of [`EXPIRE_STEP_VESSELS`] for the soak's 8,334 vessels) would do the
+/// same.
 const STEP_AFTER_BATCH_GAP: Duration = Duration::from_millis(1);
 /// How often silent vessels and emitters are expired (public for
 /// `tests/heap.rs`, which drives an engine at the daemon's cadence).
@@ -595,10 +597,10 @@ impl EngineDriver {
             tokio::select! {
                 // In this order: the timers (the snapshot tick only sets a flag;
                 // the expiry tick takes one expiry step), then hits, then a
-                // snapshot or expiry step. So a step runs when no hit is queued
-                // (a snapshot step once STEP_AFTER_BATCH_GAP has passed since the
-                // last), and otherwise only after a batch, once that gap has
-                // passed, or on the expiry tick. (Taken in random turns, a
+                // snapshot or expiry step. So a step runs when no hit is queued,
+                // once STEP_AFTER_BATCH_GAP has passed since the last, and
+                // otherwise only after a batch, once that gap has passed, or on
+                // the expiry tick. (Taken in random turns, a
                 // snapshot round's steps, milliseconds of them back to back, held
                 // the hits that came meanwhile: the daemon's latency tail,
                 // docs/performance.md, ninth session.)
@@ -627,9 +629,10 @@ impl EngineDriver {
                         }
                     }
                 }
-                () = std::future::ready(()), if self.expire_more => self.expire(),
-                // (An async block, so that the timer is made only when the
-                // branch is enabled: select! builds every branch's future.)
+                // (Async blocks, so that a timer is made only when its branch
+                // is enabled: select! builds every branch's future.)
+                () = async move { tokio::time::sleep_until(next_step_at).await },
+                    if self.expire_more => self.expire(),
                 () = async move { tokio::time::sleep_until(next_step_at).await },
                     if self.snapshot_due => self.snapshot_step(),
             }
