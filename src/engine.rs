@@ -174,10 +174,19 @@ pub struct Snapshot {
 }
 
 impl Snapshot {
-    /// The vessels in the order listings give them: by emitter id.
+    /// The vessels `keep` passes, in the order listings give them: by emitter
+    /// id (only the kept ones are sorted).
     #[must_use]
-    pub fn vessels_by_emitter(&self) -> Vec<&VesselSnapshot> {
-        let mut vessels: Vec<&VesselSnapshot> = self.vessels.values().map(AsRef::as_ref).collect();
+    pub fn vessels_by_emitter(
+        &self,
+        keep: impl Fn(&VesselSnapshot) -> bool,
+    ) -> Vec<&VesselSnapshot> {
+        let mut vessels: Vec<&VesselSnapshot> = self
+            .vessels
+            .values()
+            .map(AsRef::as_ref)
+            .filter(|v| keep(v))
+            .collect();
         vessels.sort_unstable_by(|a, b| a.emitter.cmp(&b.emitter));
         vessels
     }
@@ -615,13 +624,26 @@ mod tests {
             sensors: Vec::new(),
         };
         let listed: Vec<&str> = snap
-            .vessels_by_emitter()
+            .vessels_by_emitter(|_| true)
             .iter()
             .map(|v| v.emitter.as_str())
             .collect();
         let mut expected: Vec<&str> = ids.iter().map(String::as_str).collect();
         expected.sort_unstable();
         assert_eq!(listed, expected);
+        // A filter keeps its vessels in the same order.
+        let odd: Vec<&str> = snap
+            .vessels_by_emitter(|v| v.emitter.as_str().ends_with(['1', '3', '5', '7', '9']))
+            .iter()
+            .map(|v| v.emitter.as_str())
+            .collect();
+        let expected_odd: Vec<&str> = expected
+            .iter()
+            .copied()
+            .filter(|e| e.ends_with(['1', '3', '5', '7', '9']))
+            .collect();
+        assert_eq!(odd.len(), 32);
+        assert_eq!(odd, expected_odd);
     }
 
     #[test]
@@ -736,7 +758,7 @@ mod tests {
 
     /// What a snapshot says of each vessel, to compare two.
     fn summary(s: &Snapshot) -> Vec<(EmitterId, u64, u64, Option<u64>)> {
-        s.vessels_by_emitter()
+        s.vessels_by_emitter(|_| true)
             .into_iter()
             .map(|v| {
                 (

@@ -81,6 +81,11 @@ pub struct LatencyArgs {
     /// Seconds of sending.
     #[arg(long, default_value_t = 10.0)]
     pub duration_s: f64,
+    /// Also write every fix's send and arrival here, as CSV (`sent_ms,arrived_ms,
+    /// latency_ms`; times in ms after the client connected), to see when the slow
+    /// ones came.
+    #[arg(long)]
+    pub arrivals: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub fleet: FleetArgs,
 }
@@ -699,13 +704,27 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
         shutdown.cancel();
         daemon.await.context("daemon task")??;
         let (arrivals, missed) = client.await.context("client task")?;
-        let mut latencies_ms: Vec<f64> = arrivals
+        // (sent, arrived) ns after the epoch, in arrival order.
+        let timed: Vec<(u64, u64)> = arrivals
             .iter()
             .filter_map(|(e, t, at)| {
                 let k = *carrier.get(&(e.clone(), *t))?;
                 let sent = stamps[k].load(Ordering::Relaxed);
-                (sent > 0).then(|| at.saturating_sub(sent) as f64 / 1e6)
+                (sent > 0).then_some((sent, *at))
             })
+            .collect();
+        if let Some(path) = &args.arrivals {
+            use std::fmt::Write as _;
+            let mut csv = String::from("sent_ms,arrived_ms,latency_ms\n");
+            for (sent, at) in &timed {
+                let ms = |ns: u64| ns as f64 / 1e6;
+                let _ = writeln!(csv, "{:.3},{:.3},{:.3}", ms(*sent), ms(*at), ms(at.saturating_sub(*sent)));
+            }
+            std::fs::write(path, csv).with_context(|| format!("write {}", path.display()))?;
+        }
+        let mut latencies_ms: Vec<f64> = timed
+            .iter()
+            .map(|(sent, at)| at.saturating_sub(*sent) as f64 / 1e6)
             .collect();
         latencies_ms.sort_by(f64::total_cmp);
         println!("beamfix bench latency — {} — {}", today(), machine());

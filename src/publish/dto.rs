@@ -295,9 +295,8 @@ impl Views {
     #[must_use]
     pub fn snapshot_message(&self, snap: &Snapshot, filter: &Filter, now_ns: i64) -> String {
         let vessels: Vec<VesselRecord<'_>> = snap
-            .vessels_by_emitter()
+            .vessels_by_emitter(|v| filter.matches(v.emitter.as_str(), self.vessel_position(v)))
             .into_iter()
-            .filter(|v| filter.matches(v.emitter.as_str(), self.vessel_position(v)))
             .map(|v| self.vessel_record(v, now_ns))
             .collect();
         to_json(&json!({"type": "snapshot", "vessels": vessels}))

@@ -93,8 +93,8 @@ fn list_vessels(state: &AppState, q: &ListQuery, default: Format) -> Result<Resp
     let snap = state.snapshots.latest();
     let now_ns = state.clock.now_ns();
     let views = &state.views;
-    let mut selected = snap.vessels_by_emitter();
-    selected.retain(|v| filter.matches(v.emitter.as_str(), views.vessel_position(v)));
+    let selected =
+        snap.vessels_by_emitter(|v| filter.matches(v.emitter.as_str(), views.vessel_position(v)));
     Ok(match format {
         Format::GeoJson => geojson(views.vessels_geojson(&selected, now_ns)),
         Format::Json => {
