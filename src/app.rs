@@ -681,22 +681,19 @@ impl EngineDriver {
                 self.local.fix_drms_meters.observe(fix.solution.drms_m());
                 if listening {
                     let live = self.engine.track(&emitter);
-                    let position = live
-                        .and_then(|t| self.views.geodetic(t.estimate.position_m()))
-                        .or(Some((fix.lat_deg, fix.lon_deg)));
+                    let track_at = live.and_then(|t| self.views.geodetic(t.estimate.position_m()));
+                    let position = track_at.or(Some((fix.lat_deg, fix.lon_deg)));
+                    // The fix goes out first; its track is written after.
                     let fix_json = self.views.fix_message(fix, ingest.hit.t_ns);
-                    let track_json = live.filter(|_| track.changed()).and_then(|t| {
-                        serde_json::to_string(&self.views.track_record(
+                    self.send(EventKind::Fix, &emitter, position, fix_json);
+                    if let Some(t) = live.filter(|_| track.changed()) {
+                        let text = self.views.track_message(
                             emitter.as_str(),
                             &t.estimate,
+                            track_at,
                             t.updates,
-                            0,
-                            Some(track.as_str()),
-                        ))
-                        .ok()
-                    });
-                    self.send(EventKind::Fix, &emitter, position, fix_json);
-                    if let Some(text) = track_json {
+                            track.as_str(),
+                        );
                         self.send(EventKind::Track, &emitter, position, text);
                     }
                 }
@@ -747,7 +744,8 @@ impl EngineDriver {
     }
 
     fn snapshot_step(&mut self) {
-        self.stepped_at = Instant::now();
+        let started = Instant::now();
+        self.stepped_at = started;
         if let Some(snapshot) = self
             .engine
             .snapshot_step(self.clock.now_ns(), SNAPSHOT_STEP_VESSELS)
@@ -755,6 +753,9 @@ impl EngineDriver {
             self.snapshot_due = false;
             self.publish(snapshot);
         }
+        self.metrics
+            .snapshot_step_seconds
+            .observe(started.elapsed().as_secs_f64());
     }
 
     fn publish(&mut self, snapshot: Snapshot) {

@@ -29,7 +29,8 @@
 //!   hits the solver's chi-square test keeps excluding is left out (pure).
 //! - [`sim`]: the forward model: scenario files, vessel tracks, hit streams, truth.
 //! - [`records`]: the JSON records beamfix writes (fix, no-fix, truth): the only
-//!   place output serialisation lives.
+//!   place the core's output serialisation lives (its field writers also write
+//!   the stream's `track` message, `publish::dto`).
 //! - [`evaluate`]: the accuracy benchmark (Monte Carlo against the bound).
 //! - [`cli`]: the commands (`simulate`, `locate`, `bench`), the only file I/O.
 //! - [`plan`]: network planning (pure): coverage maps of the Cramér–Rao bound,

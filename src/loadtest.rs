@@ -423,6 +423,77 @@ pub(crate) fn machine() -> String {
     format!("{cores} cores, {cpu}, load average {load} at start")
 }
 
+/// What the latency clients need of a stream message.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum StreamProbe<'a> {
+    Fix {
+        emitter: std::borrow::Cow<'a, str>,
+        last_hit_t_ns: i64,
+    },
+    Missed {
+        count: u64,
+    },
+    Other,
+}
+
+/// Reads a stream message's kind, and a fix's emitter and `last_hit_t_ns`,
+/// from the fix message's fixed shape (it begins with its type and emitter
+/// and ends with `last_hit_t_ns`, `records::FixRecord::write_stream_message`)
+/// without parsing the rest; any other message, or a fix of another shape
+/// (an escaped emitter id), goes through serde_json. The clients share the
+/// daemon's two cores: at 20,000 fixes a second of some 700 bytes the soak's
+/// client thread took a fifth of a core, a third of it in the parse.
+pub(crate) fn probe_stream_message(text: &str) -> StreamProbe<'_> {
+    const FIX_HEAD: &str = r#"{"type":"fix","emitter":""#;
+    const LAST_HIT: &str = r#","last_hit_t_ns":"#;
+    let fast = text.strip_prefix(FIX_HEAD).and_then(|rest| {
+        let (emitter, _) = rest.split_once('"')?;
+        if emitter.contains('\\') {
+            return None;
+        }
+        let body = text.strip_suffix('}')?;
+        let (_, tail) = body.rsplit_once(LAST_HIT)?;
+        let last_hit_t_ns = tail.parse().ok()?;
+        Some(StreamProbe::Fix {
+            emitter: emitter.into(),
+            last_hit_t_ns,
+        })
+    });
+    fast.unwrap_or_else(|| probe_by_parsing(text))
+}
+
+/// [`probe_stream_message`] by parsing the whole message.
+fn probe_by_parsing(text: &str) -> StreamProbe<'_> {
+    #[derive(serde::Deserialize)]
+    struct Probe<'a> {
+        #[serde(rename = "type")]
+        kind: &'a str,
+        #[serde(borrow)]
+        emitter: Option<std::borrow::Cow<'a, str>>,
+        last_hit_t_ns: Option<i64>,
+        count: Option<u64>,
+    }
+    match serde_json::from_str::<Probe<'_>>(text) {
+        Ok(Probe {
+            kind: "fix",
+            emitter: Some(emitter),
+            last_hit_t_ns: Some(last_hit_t_ns),
+            ..
+        }) => StreamProbe::Fix {
+            emitter,
+            last_hit_t_ns,
+        },
+        Ok(Probe {
+            kind: "missed",
+            count,
+            ..
+        }) => StreamProbe::Missed {
+            count: count.unwrap_or(0),
+        },
+        _ => StreamProbe::Other,
+    }
+}
+
 /// Traffic for `rate` hits/s over `duration_s` from `args`' fleet, shifted so no
 /// hit is from the future, packed into datagrams.
 fn traffic(
@@ -664,22 +735,13 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
                     continue;
                 };
                 let at = u64::try_from(epoch.elapsed().as_nanos()).unwrap_or(u64::MAX);
-                // Only the fields needed, borrowed: the client shares the cores.
-                #[derive(serde::Deserialize)]
-                struct Probe<'a> {
-                    #[serde(rename = "type")]
-                    kind: &'a str,
-                    emitter: Option<&'a str>,
-                    last_hit_t_ns: Option<i64>,
-                    count: Option<u64>,
-                }
-                let Ok(p) = serde_json::from_str::<Probe<'_>>(text.as_str()) else {
-                    continue;
-                };
-                match (p.kind, p.emitter, p.last_hit_t_ns) {
-                    ("fix", Some(e), Some(t)) => arrivals.push((e.to_owned(), t, at)),
-                    ("missed", _, _) => missed += p.count.unwrap_or(0),
-                    _ => {}
+                match probe_stream_message(text.as_str()) {
+                    StreamProbe::Fix {
+                        emitter,
+                        last_hit_t_ns,
+                    } => arrivals.push((emitter.into_owned(), last_hit_t_ns, at)),
+                    StreamProbe::Missed { count } => missed += count,
+                    StreamProbe::Other => {}
                 }
             }
             (arrivals, missed)
@@ -895,6 +957,47 @@ mod tests {
         let lines: usize = d.iter().map(|x| crate::wire::lines(&x.bytes).count()).sum();
         assert_eq!(lines, hits.len());
         assert!(d.windows(2).all(|w| w[0].due <= w[1].due));
+    }
+
+    #[test]
+    fn the_latency_probe_reads_a_fix_as_parsing_it_would_and_parses_anything_else() {
+        let fix = r#"{"type":"fix","emitter":"E-211000003-5","t_ns":1696328101336197478,"lat":49.2,"lon":8.38,"utm_zone":"32U","ellipse95":{"semi_major_m":0.29,"semi_minor_m":0.15,"orientation_deg":25.7},"sensors":["R6","R5"],"method":"wls","dof":4,"hits":8,"last_hit_t_ns":1696328101400000000}"#;
+        let expected = StreamProbe::Fix {
+            emitter: "E-211000003-5".into(),
+            last_hit_t_ns: 1_696_328_101_400_000_000,
+        };
+        assert_eq!(probe_stream_message(fix), expected);
+        assert_eq!(probe_by_parsing(fix), expected);
+        // An escaped id is unescaped (by parsing), not cut at its quote.
+        let escaped = r#"{"type":"fix","emitter":"E-\"q\"","t_ns":1,"last_hit_t_ns":-7}"#;
+        assert_eq!(
+            probe_stream_message(escaped),
+            StreamProbe::Fix {
+                emitter: "E-\"q\"".into(),
+                last_hit_t_ns: -7
+            }
+        );
+        // Fields in another order still parse.
+        let reordered = r#"{"last_hit_t_ns":5,"type":"fix","emitter":"E-1"}"#;
+        assert_eq!(
+            probe_stream_message(reordered),
+            StreamProbe::Fix {
+                emitter: "E-1".into(),
+                last_hit_t_ns: 5
+            }
+        );
+        assert_eq!(
+            probe_stream_message(r#"{"type":"missed","count":12,"reason":"coalesced"}"#),
+            StreamProbe::Missed { count: 12 }
+        );
+        for other in [
+            r#"{"type":"track","emitter":"E-1","t_ns":1}"#,
+            r#"{"type":"fix","emitter":"E-1","t_ns":1}"#,
+            r#"{"type":"fix","emitter":"E-1","last_hit_t_ns":"x"}"#,
+            "not json",
+        ] {
+            assert_eq!(probe_stream_message(other), StreamProbe::Other, "{other}");
+        }
     }
 
     #[test]

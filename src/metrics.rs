@@ -37,6 +37,9 @@ pub struct Metrics {
     /// due: when no hit is queued, or after a batch under load), during which it
     /// handles no hit.
     pub expire_seconds: Histogram,
+    /// Time of an engine's snapshot step (up to `SNAPSHOT_STEP_VESSELS` changed
+    /// vessels into the next snapshot), during which it handles no hit.
+    pub snapshot_step_seconds: Histogram,
     pub hit_to_publish_seconds: Histogram,
     pub fix_drms_meters: Histogram,
     pub vessels_active: IntGauge,
@@ -161,6 +164,11 @@ impl Metrics {
             expire_seconds: reg!(histogram(
                 "expire_seconds",
                 "Time an engine's expiry step took (once a second per engine, and again while a fleet is left due; no hit is handled meanwhile).",
+                exponential_buckets(1e-5, 2.0, 16)?
+            )?),
+            snapshot_step_seconds: reg!(histogram(
+                "snapshot_step_seconds",
+                "Time an engine's snapshot step took (a few dozen changed vessels written into the next REST and stream snapshot; no hit is handled meanwhile).",
                 exponential_buckets(1e-5, 2.0, 16)?
             )?),
             hit_to_publish_seconds: reg!(histogram(
@@ -320,6 +328,7 @@ mod tests {
         m.reject(Transport::Tcp, "malformed");
         m.solve_seconds.observe(1e-5);
         m.expire_seconds.observe(3e-3);
+        m.snapshot_step_seconds.observe(2e-4);
         m.queue_depth.with_label_values(&["hits"]).set(3);
         let text = m.render();
         assert!(text.contains("beamfix_hits_received_total{transport=\"udp\"} 1"));
@@ -328,6 +337,7 @@ mod tests {
         );
         assert!(text.contains("beamfix_solve_seconds_bucket"));
         assert!(text.contains("beamfix_expire_seconds_count 1"));
+        assert!(text.contains("beamfix_snapshot_step_seconds_count 1"));
         assert!(text.contains("beamfix_queue_depth{queue=\"hits\"} 3"));
     }
 

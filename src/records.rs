@@ -116,7 +116,7 @@ fn needs_escape(bytes: &[u8]) -> bool {
 /// Appends the contents of `s` as a JSON string, without its quotes, with
 /// serde_json's escaping: copied as it is when it holds nothing JSON escapes,
 /// else written by serde_json and the quotes it adds taken off.
-fn push_str_contents(out: &mut Vec<u8>, s: &str) {
+pub(crate) fn push_str_contents(out: &mut Vec<u8>, s: &str) {
     if !needs_escape(s.as_bytes()) {
         out.extend_from_slice(s.as_bytes());
         return;
@@ -131,14 +131,14 @@ fn push_str_contents(out: &mut Vec<u8>, s: &str) {
 /// Appends one of beamfix's own labels (the `&'static str` fields: a record
 /// type, method, motion or reason, of letters and `_`), which JSON never
 /// escapes, without the check [`push_str_contents`] makes for text from outside.
-fn push_own_label(out: &mut Vec<u8>, label: &'static str) {
+pub(crate) fn push_own_label(out: &mut Vec<u8>, label: &'static str) {
     debug_assert!(!needs_escape(label.as_bytes()), "{label:?}");
     out.extend_from_slice(label.as_bytes());
 }
 
 /// Appends `v` as serde_json writes an f64: the shortest round-trip digits from
 /// `zmij`, and `null` when it is not finite.
-fn push_f64(out: &mut Vec<u8>, v: f64) {
+pub(crate) fn push_f64(out: &mut Vec<u8>, v: f64) {
     if v.is_finite() {
         out.extend_from_slice(zmij::Buffer::new().format_finite(v).as_bytes());
     } else {
@@ -147,8 +147,21 @@ fn push_f64(out: &mut Vec<u8>, v: f64) {
 }
 
 /// Appends an integer in decimal, as serde_json writes it.
-fn push_int<I: itoa::Integer>(out: &mut Vec<u8>, v: I) {
+pub(crate) fn push_int<I: itoa::Integer>(out: &mut Vec<u8>, v: I) {
     out.extend_from_slice(itoa::Buffer::new().format(v).as_bytes());
+}
+
+/// Appends the head every emitter's record starts with, without its closing
+/// brace: `{"type":"KIND","emitter":"ID","t_ns":T` (the fix here, the stream's
+/// `track` in `publish::dto`).
+#[inline]
+pub(crate) fn push_record_head(out: &mut Vec<u8>, kind: &'static str, emitter: &str, t_ns: i64) {
+    out.extend_from_slice(br#"{"type":""#);
+    push_own_label(out, kind);
+    out.extend_from_slice(br#"","emitter":""#);
+    push_str_contents(out, emitter);
+    out.extend_from_slice(br#"","t_ns":"#);
+    push_int(out, t_ns);
 }
 
 impl FixRecord<'_> {
@@ -173,12 +186,7 @@ impl FixRecord<'_> {
 
     /// The record's object without its closing brace.
     fn write_fields(&self, out: &mut Vec<u8>) {
-        out.extend_from_slice(br#"{"type":""#);
-        push_own_label(out, self.kind);
-        out.extend_from_slice(br#"","emitter":""#);
-        push_str_contents(out, self.emitter);
-        out.extend_from_slice(br#"","t_ns":"#);
-        push_int(out, self.t_ns);
+        push_record_head(out, self.kind, self.emitter, self.t_ns);
         out.extend_from_slice(br#","lat":"#);
         push_f64(out, self.lat);
         out.extend_from_slice(br#","lon":"#);

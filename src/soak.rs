@@ -37,7 +37,9 @@ use rand_chacha::ChaCha8Rng;
 use crate::app::wall_clock_ns;
 use crate::auth::Signer;
 use crate::config::{Method, EMBEDDED_DEFAULT};
-use crate::loadtest::{fleet, kernel_udp_drops, quantile, HITS_PER_VESSEL_S};
+use crate::loadtest::{
+    fleet, kernel_udp_drops, probe_stream_message, quantile, StreamProbe, HITS_PER_VESSEL_S,
+};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct SoakArgs {
@@ -509,23 +511,15 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                 return 0_u64;
             };
             let mut missed = 0_u64;
-            #[derive(serde::Deserialize)]
-            struct Probe<'a> {
-                #[serde(rename = "type")]
-                kind: &'a str,
-                last_hit_t_ns: Option<i64>,
-                count: Option<u64>,
-            }
             while let Some(Ok(msg)) = ws.next().await {
                 let tokio_tungstenite::tungstenite::Message::Text(text) = msg else {
                     continue;
                 };
                 let at = wall_clock_ns();
-                let Ok(p) = serde_json::from_str::<Probe<'_>>(text.as_str()) else {
-                    continue;
-                };
-                match (p.kind, p.last_hit_t_ns) {
-                    ("fix", Some(t)) => {
+                match probe_stream_message(text.as_str()) {
+                    StreamProbe::Fix {
+                        last_hit_t_ns: t, ..
+                    } => {
                         let late_ns = send_log
                             .lock()
                             .unwrap_or_else(PoisonError::into_inner)
@@ -540,8 +534,8 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
                                 from_send_ms,
                             });
                     }
-                    ("missed", _) => missed += p.count.unwrap_or(0),
-                    _ => {}
+                    StreamProbe::Missed { count } => missed += count,
+                    StreamProbe::Other => {}
                 }
             }
             missed
@@ -741,6 +735,16 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
             "engine expiry steps: {passes:.0}, mean {:.2} ms, {} (beamfix_expire_seconds; no hit is handled during one)",
             sum_of(&last_text, "beamfix_expire_seconds_sum") / passes * 1e3,
             longest_step(&sum_by_label(&last_text, "beamfix_expire_seconds_bucket", "le"), passes)
+        );
+    }
+    let steps = sum_of(&last_text, "beamfix_snapshot_step_seconds_count");
+    if steps > 0.0 {
+        let buckets = sum_by_label(&last_text, "beamfix_snapshot_step_seconds_bucket", "le");
+        println!(
+            "engine snapshot steps: {steps:.0}, mean {:.3} ms, p99 within {:.2} ms, {} (beamfix_snapshot_step_seconds; no hit is handled during one)",
+            sum_of(&last_text, "beamfix_snapshot_step_seconds_sum") / steps * 1e3,
+            bucket_quantile(&[], &buckets, 0.99) * 1e3,
+            longest_step(&buckets, steps)
         );
     }
     println!("{}", crate::loadtest::host_line(run_cpu));

@@ -11,7 +11,10 @@ use serde_json::{json, Value};
 use crate::config::Config;
 use crate::engine::{Snapshot, TrackSnapshot, VesselSnapshot};
 use crate::pipeline::Fix;
-use crate::records::{EllipseRecord, FixRecord, NoFixRecord};
+use crate::records::{
+    push_f64, push_int, push_own_label, push_record_head, push_str_contents, EllipseRecord,
+    FixRecord, NoFixRecord,
+};
 use crate::sensor_status::SensorView;
 use crate::tracker::Estimate;
 
@@ -59,6 +62,69 @@ pub struct TrackRecord<'a> {
     /// What the latest fix did: `started`, `updated` or `restarted`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub update: Option<&'static str>,
+}
+
+impl TrackRecord<'_> {
+    /// The record as JSON: the same bytes as `serde_json::to_string` (tested),
+    /// written field by field, as `FixRecord::write_line` is: the engine writes
+    /// one for every fix that moves a track, for the stream.
+    pub fn write_json(&self, out: &mut Vec<u8>) {
+        // A number field: its key as written (comma and colon included), then
+        // the value; `null` for an absent one, as serde_json writes `None`.
+        let num = |out: &mut Vec<u8>, key: &[u8], v: Option<f64>| {
+            out.extend_from_slice(key);
+            match v {
+                Some(v) => push_f64(out, v),
+                None => out.extend_from_slice(b"null"),
+            }
+        };
+        push_record_head(out, self.kind, self.emitter, self.t_ns);
+        num(out, br#","lat":"#, self.lat);
+        num(out, br#","lon":"#, self.lon);
+        out.extend_from_slice(br#","utm_zone":""#);
+        push_str_contents(out, self.utm_zone);
+        out.push(b'"');
+        for (key, v) in [
+            (br#","easting_m":"#.as_slice(), self.easting_m),
+            (br#","northing_m":"#, self.northing_m),
+            (br#","sog_mps":"#, self.sog_mps),
+            (br#","sog_sigma_mps":"#, self.sog_sigma_mps),
+            (br#","cog_deg":"#, self.cog_deg),
+        ] {
+            num(out, key, Some(v));
+        }
+        if self.cog_sigma_deg.is_some() {
+            num(out, br#","cog_sigma_deg":"#, self.cog_sigma_deg);
+        }
+        let e = &self.ellipse95;
+        for (key, v) in [
+            (
+                br#","velocity_east_mps":"#.as_slice(),
+                self.velocity_east_mps,
+            ),
+            (br#","velocity_north_mps":"#, self.velocity_north_mps),
+            (br#","drms_m":"#, self.drms_m),
+            (br#","ellipse95":{"semi_major_m":"#, e.semi_major_m),
+            (br#","semi_minor_m":"#, e.semi_minor_m),
+            (br#","orientation_deg":"#, e.orientation_deg),
+        ] {
+            num(out, key, Some(v));
+        }
+        out.extend_from_slice(br#"},"updates":"#);
+        push_int(out, self.updates);
+        num(out, br#","age_s":"#, Some(self.age_s));
+        out.extend_from_slice(if self.stale {
+            br#","stale":true"#.as_slice()
+        } else {
+            br#","stale":false"#.as_slice()
+        });
+        if let Some(update) = self.update {
+            out.extend_from_slice(br#","update":""#);
+            push_own_label(out, update);
+            out.push(b'"');
+        }
+        out.push(b'}');
+    }
 }
 
 /// One vessel in REST answers and snapshots.
@@ -210,9 +276,43 @@ impl Views {
         age_ns: i64,
         update: Option<&'static str>,
     ) -> TrackRecord<'a> {
+        let ll = self.geodetic(estimate.position_m());
+        self.track_record_at(emitter, estimate, ll, updates, age_ns, update)
+    }
+
+    /// The stream's `track` message of a track just updated (age zero), at
+    /// `lat_lon_deg`, the estimate's position as [`Views::geodetic`] gives it
+    /// (the engine has it already, for the subscribers' bounding boxes).
+    #[must_use]
+    pub fn track_message(
+        &self,
+        emitter: &str,
+        estimate: &Estimate,
+        lat_lon_deg: Option<(f64, f64)>,
+        updates: u64,
+        update: &'static str,
+    ) -> String {
+        let mut out = Vec::with_capacity(512);
+        self.track_record_at(emitter, estimate, lat_lon_deg, updates, 0, Some(update))
+            .write_json(&mut out);
+        String::from_utf8(out).unwrap_or_else(|e| {
+            // Only valid UTF-8 goes in (strings and ASCII numbers); never taken.
+            String::from_utf8_lossy(e.as_bytes()).into_owned()
+        })
+    }
+
+    /// [`Views::track_record`] with the position's latitude and longitude given.
+    fn track_record_at<'a>(
+        &'a self,
+        emitter: &'a str,
+        estimate: &Estimate,
+        ll: Option<(f64, f64)>,
+        updates: u64,
+        age_ns: i64,
+        update: Option<&'static str>,
+    ) -> TrackRecord<'a> {
         let position = estimate.position_m();
         let utm = self.config.network.to_utm(position);
-        let ll = self.geodetic(position);
         let e = estimate.ellipse95();
         let v = estimate.velocity_mps();
         TrackRecord {
@@ -445,4 +545,84 @@ impl Views {
 fn to_json<T: Serialize>(value: &T) -> String {
     serde_json::to_string(value)
         .unwrap_or_else(|e| format!(r#"{{"type":"error","message":"serialisation: {e}"}}"#))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn track(x: f64, emitter: &str) -> TrackRecord<'_> {
+        TrackRecord {
+            kind: "track",
+            emitter,
+            t_ns: 1_696_328_102_123_456_789,
+            lat: Some(49.2 + x),
+            lon: Some(8.4 - x),
+            utm_zone: "32U",
+            easting_m: 455_374.255_269_741_9 * x,
+            northing_m: 5_451_870.959_372_876,
+            sog_mps: x,
+            sog_sigma_mps: x / 7.0,
+            cog_deg: 359.999_999_9 * x,
+            cog_sigma_deg: Some(x / 3.0),
+            velocity_east_mps: -x,
+            velocity_north_mps: x * 1e-300,
+            drms_m: 0.1 + x,
+            ellipse95: EllipseRecord {
+                semi_major_m: 0.3,
+                semi_minor_m: 0.1 * x,
+                orientation_deg: 179.9,
+            },
+            updates: u64::MAX,
+            age_s: 0.0,
+            stale: false,
+            update: Some("updated"),
+        }
+    }
+
+    #[test]
+    fn the_stream_track_message_is_the_rest_track_record_of_the_same_estimate() {
+        let views = Views::new(Arc::new(Config::embedded_default().expect("config")));
+        let estimate = Estimate {
+            t_ns: 1_765_620_000_123_456_789,
+            state: nalgebra::Vector4::new(123.456_789, -654.321_987, 2.345_678, -1.234_567),
+            covariance: nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(
+                0.04, 0.09, 0.01, 0.02,
+            )),
+        };
+        let ll = views.geodetic(estimate.position_m());
+        assert!(ll.is_some());
+        let message = views.track_message("E-244690000", &estimate, ll, 41, "updated");
+        let record = views.track_record("E-244690000", &estimate, 41, 0, Some("updated"));
+        assert_eq!(message, serde_json::to_string(&record).expect("serialises"));
+    }
+
+    #[test]
+    fn a_track_message_is_written_as_serde_json_writes_it() {
+        let mut records = vec![
+            track(1.0, "E-244690000"),
+            track(0.123_456_789, "E-\"odd\"\\\n"),
+        ];
+        let mut none = track(-2.5, "E-1");
+        none.lat = None;
+        none.lon = None;
+        none.cog_sigma_deg = None;
+        none.update = None;
+        none.stale = true;
+        none.age_s = 12.5;
+        none.updates = 0;
+        records.push(none);
+        let mut not_finite = track(f64::NAN, "");
+        not_finite.easting_m = f64::INFINITY;
+        not_finite.lat = Some(f64::NEG_INFINITY);
+        records.push(not_finite);
+        for rec in &records {
+            let mut manual = Vec::new();
+            rec.write_json(&mut manual);
+            assert_eq!(
+                String::from_utf8_lossy(&manual),
+                serde_json::to_string(rec).expect("serialises")
+            );
+        }
+    }
 }
