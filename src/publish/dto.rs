@@ -236,10 +236,7 @@ impl Views {
         // goes to every client. The bytes are `StreamFixRecord`'s (tested).
         let mut out = Vec::with_capacity(640);
         FixRecord::new(fix, &self.config.network).write_stream_message(last_hit_t_ns, &mut out);
-        String::from_utf8(out).unwrap_or_else(|e| {
-            // Only valid UTF-8 goes in (strings and ASCII numbers); never taken.
-            String::from_utf8_lossy(e.as_bytes()).into_owned()
-        })
+        written_text(out)
     }
 
     /// The stream's `nofix` message.
@@ -295,10 +292,7 @@ impl Views {
         let mut out = Vec::with_capacity(512);
         self.track_record_at(emitter, estimate, lat_lon_deg, updates, 0, Some(update))
             .write_json(&mut out);
-        String::from_utf8(out).unwrap_or_else(|e| {
-            // Only valid UTF-8 goes in (strings and ASCII numbers); never taken.
-            String::from_utf8_lossy(e.as_bytes()).into_owned()
-        })
+        written_text(out)
     }
 
     /// [`Views::track_record`] with the position's latitude and longitude given.
@@ -538,6 +532,12 @@ impl Views {
             .collect();
         json!({"type": "FeatureCollection", "features": features})
     }
+}
+
+/// A message written by hand as bytes, as text. Only valid UTF-8 goes in
+/// (strings and ASCII numbers), so the lossy branch is never taken.
+fn written_text(bytes: Vec<u8>) -> String {
+    String::from_utf8(bytes).unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned())
 }
 
 /// Serialises a record; our records hold only strings and numbers, so this cannot
