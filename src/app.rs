@@ -32,7 +32,7 @@ use crate::publish::{self, AppState, EventKind, Snapshots, StreamEvent};
 /// Hits the engine takes from its queue at a time.
 const ENGINE_BATCH: usize = 512;
 /// Vessels an engine writes into its next snapshot map in one step (a step runs
-/// when no hit is queued, or after a batch once STEP_AFTER_BATCH_GAP has passed
+/// when no hit is queued, or after a batch once MIN_STEP_GAP has passed
 /// since the last one).
 const SNAPSHOT_STEP_VESSELS: usize = 32;
 /// How often the gauges spanning every shard are set (from a merge of the
@@ -50,7 +50,7 @@ const STATUS_EVERY: Duration = Duration::from_secs(1);
 /// (docs/performance.md, thirteenth session); a fleet expiring at once (33
 /// steps of [`EXPIRE_STEP_VESSELS`] for the soak's 8,334 vessels) would do the
 /// same.
-const STEP_AFTER_BATCH_GAP: Duration = Duration::from_millis(1);
+const MIN_STEP_GAP: Duration = Duration::from_millis(1);
 /// How often silent vessels and emitters are expired (public for
 /// `tests/heap.rs`, which drives an engine at the daemon's cadence).
 pub const EXPIRE_EVERY: Duration = Duration::from_secs(1);
@@ -593,12 +593,12 @@ impl EngineDriver {
         let mut expire_tick = tokio::time::interval(EXPIRE_EVERY);
         expire_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         loop {
-            let next_step_at = self.stepped_at + STEP_AFTER_BATCH_GAP;
+            let next_step_at = self.stepped_at + MIN_STEP_GAP;
             tokio::select! {
                 // In this order: the timers (the snapshot tick only sets a flag;
                 // the expiry tick takes one expiry step), then hits, then a
                 // snapshot or expiry step. So a step runs when no hit is queued,
-                // once STEP_AFTER_BATCH_GAP has passed since the last, and
+                // once MIN_STEP_GAP has passed since the last, and
                 // otherwise only after a batch, once that gap has passed, or on
                 // the expiry tick. (Taken in random turns, a
                 // snapshot round's steps, milliseconds of them back to back, held
@@ -621,7 +621,7 @@ impl EngineDriver {
                     self.local.flush();
                     // Under load that never empties the queue, snapshots and
                     // expiry still move on, a step after a batch.
-                    if self.stepped_at.elapsed() >= STEP_AFTER_BATCH_GAP {
+                    if self.stepped_at.elapsed() >= MIN_STEP_GAP {
                         if self.expire_more {
                             self.expire();
                         } else if self.snapshot_due {

@@ -182,6 +182,23 @@ fn longest_step(buckets: &[(String, f64)], total: f64) -> String {
     }
 }
 
+/// A step histogram of an exposition summed up: count, mean, the bucket
+/// holding the 99th percentile and the one holding every step; `None` when it
+/// has no steps.
+fn step_summary(text: &str, histogram: &str) -> Option<String> {
+    let steps = sum_of(text, &format!("{histogram}_count"));
+    if steps <= 0.0 {
+        return None;
+    }
+    let buckets = sum_by_label(text, &format!("{histogram}_bucket"), "le");
+    Some(format!(
+        "{steps:.0}, mean {:.3} ms, p99 within {:.2} ms, {}",
+        sum_of(text, &format!("{histogram}_sum")) / steps * 1e3,
+        bucket_quantile(&[], &buckets, 0.99) * 1e3,
+        longest_step(&buckets, steps)
+    ))
+}
+
 /// The bound of the first bucket holding the share `q` of the observations a
 /// histogram gained between two scrapes (cumulative `le` buckets, in order);
 /// NaN when it gained none.
@@ -729,23 +746,13 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     if !rejected.is_empty() {
         println!("rejected by reason: {}", rejected.join(", "));
     }
-    let passes = sum_of(&last_text, "beamfix_expire_seconds_count");
-    if passes > 0.0 {
-        println!(
-            "engine expiry steps: {passes:.0}, mean {:.2} ms, {} (beamfix_expire_seconds; no hit is handled during one)",
-            sum_of(&last_text, "beamfix_expire_seconds_sum") / passes * 1e3,
-            longest_step(&sum_by_label(&last_text, "beamfix_expire_seconds_bucket", "le"), passes)
-        );
-    }
-    let steps = sum_of(&last_text, "beamfix_snapshot_step_seconds_count");
-    if steps > 0.0 {
-        let buckets = sum_by_label(&last_text, "beamfix_snapshot_step_seconds_bucket", "le");
-        println!(
-            "engine snapshot steps: {steps:.0}, mean {:.3} ms, p99 within {:.2} ms, {} (beamfix_snapshot_step_seconds; no hit is handled during one)",
-            sum_of(&last_text, "beamfix_snapshot_step_seconds_sum") / steps * 1e3,
-            bucket_quantile(&[], &buckets, 0.99) * 1e3,
-            longest_step(&buckets, steps)
-        );
+    for (what, histogram) in [
+        ("expiry", "beamfix_expire_seconds"),
+        ("snapshot", "beamfix_snapshot_step_seconds"),
+    ] {
+        if let Some(line) = step_summary(&last_text, histogram) {
+            println!("engine {what} steps: {line} ({histogram}; no hit is handled during one)");
+        }
     }
     println!("{}", crate::loadtest::host_line(run_cpu));
     Ok(())
@@ -814,6 +821,22 @@ mod tests {
             (bounds[1].to_owned(), counts[1]),
             ("+Inf".to_owned(), counts[2]),
         ]
+    }
+
+    #[test]
+    fn a_step_histogram_is_summed_up_by_count_mean_p99_and_longest_bucket() {
+        let text = "# HELP beamfix_expire_seconds x\n\
+                    beamfix_expire_seconds_bucket{le=\"0.00001\"} 0\n\
+                    beamfix_expire_seconds_bucket{le=\"0.00002\"} 99\n\
+                    beamfix_expire_seconds_bucket{le=\"0.00004\"} 100\n\
+                    beamfix_expire_seconds_bucket{le=\"+Inf\"} 100\n\
+                    beamfix_expire_seconds_sum 0.0015\n\
+                    beamfix_expire_seconds_count 100\n";
+        assert_eq!(
+            step_summary(text, "beamfix_expire_seconds").as_deref(),
+            Some("100, mean 0.015 ms, p99 within 0.02 ms, every one within 0.04 ms")
+        );
+        assert_eq!(step_summary(text, "beamfix_snapshot_step_seconds"), None);
     }
 
     #[test]
