@@ -373,6 +373,9 @@ pub struct LocateSummary {
 /// Bad lines reported individually before the rest are only counted.
 const REPORTED_BAD_LINES: u64 = 100;
 
+/// Bytes of output `locate` gathers before it writes them.
+const OUTPUT_CHUNK_BYTES: usize = 1 << 16;
+
 /// Runs the pipeline over NDJSON hits; fixes go to `output`, bad lines to stderr.
 pub fn locate_stream(
     pipeline: &mut Pipeline,
@@ -383,7 +386,9 @@ pub fn locate_stream(
     let mut decoder = Decoder::new();
     let mut summary = LocateSummary::default();
     let mut line = Vec::with_capacity(256);
-    let mut out_line = Vec::with_capacity(1024);
+    // Output lines are gathered here and written a chunk at a time: one copy
+    // fewer per line than a write each (a chunk bypasses the caller's buffer).
+    let mut out_chunk = Vec::with_capacity(OUTPUT_CHUNK_BYTES + 1024);
     let mut newest_ns = i64::MIN;
     let mut bad = 0_u64;
     let mut reject =
@@ -423,15 +428,13 @@ pub fn locate_stream(
                 match out {
                     Output::Fix(fix) => {
                         summary.fixes += 1;
-                        out_line.clear();
-                        FixRecord::new(&fix, net).write_line(&mut out_line);
-                        output.write_all(&out_line)?;
+                        FixRecord::new(&fix, net).write_line(&mut out_chunk);
                     }
                     Output::NoFix(nofix) => {
                         *summary.nofixes.entry(nofix.error.reason()).or_default() += 1;
                         if write_nofix {
-                            serde_json::to_writer(&mut *output, &NoFixRecord::new(&nofix, net))?;
-                            output.write_all(b"\n")?;
+                            serde_json::to_writer(&mut out_chunk, &NoFixRecord::new(&nofix, net))?;
+                            out_chunk.push(b'\n');
                         }
                     }
                     Output::Pending(p) => {
@@ -443,10 +446,15 @@ pub fn locate_stream(
         if hit.t_ns > newest_ns {
             newest_ns = hit.t_ns;
         }
+        if out_chunk.len() >= OUTPUT_CHUNK_BYTES {
+            output.write_all(&out_chunk)?;
+            out_chunk.clear();
+        }
         if n % 4096 == 0 {
             pipeline.expire(newest_ns);
         }
     }
+    output.write_all(&out_chunk)?;
     output.flush()?;
     Ok(summary)
 }

@@ -85,7 +85,11 @@ pub fn eigen_sym2_angle(m: &Matrix2<f64>) -> (f64, f64, f64) {
     let mean = 0.5 * (a + d);
     let half_diff = 0.5 * (a - d);
     let radius = half_diff.hypot(b);
-    (mean + radius, mean - radius, 0.5 * (2.0 * b).atan2(a - d))
+    (
+        mean + radius,
+        mean - radius,
+        0.5 * super::atan::atan2(2.0 * b, a - d),
+    )
 }
 
 /// Distance root mean square of a position covariance: `sqrt(trace)`, metres.

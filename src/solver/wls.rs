@@ -227,25 +227,44 @@ fn wrap_near_zero(x: f64, period: f64) -> f64 {
     x - period * round_fast(x / period)
 }
 
-/// Cost, normal matrix and right-hand side at `theta`, over the non-excluded hits.
-fn evaluate(
-    obs: &[Observation],
-    excluded: &[usize],
-    theta: &ParamVec,
-    model: Model,
-) -> (f64, ParamMat, ParamVec) {
-    evaluate_with(obs, excluded, theta, model, model.active())
+/// The normal equations at one point: the cost (a chi-square), the normal
+/// matrix and the right-hand side, zero on the parameters not accumulated.
+#[derive(Debug, Clone, Copy)]
+struct Normal {
+    cost: f64,
+    matrix: ParamMat,
+    rhs: ParamVec,
+}
+
+impl Normal {
+    fn zeros() -> Self {
+        Self {
+            cost: 0.0,
+            matrix: ParamMat::zeros(),
+            rhs: ParamVec::zeros(),
+        }
+    }
+}
+
+/// The normal equations at `theta`, over the non-excluded hits.
+fn evaluate(obs: &[Observation], excluded: &[usize], theta: &ParamVec, model: Model) -> Normal {
+    let mut normal = Normal::zeros();
+    evaluate_with(obs, excluded, theta, model, model.active(), &mut normal);
+    normal
 }
 
 /// [`evaluate`] with the normal equations accumulated for the parameters of
-/// `active`, which may be a superset of the model's (for a score test).
+/// `active`, which may be a superset of the model's (for a score test), written
+/// to `out` (the fit's iteration keeps two and swaps which is current, rather
+/// than copying a matrix a step).
 fn evaluate_with(
     obs: &[Observation],
     excluded: &[usize],
     theta: &ParamVec,
     model: Model,
     active: [bool; NP],
-) -> (f64, ParamMat, ParamVec) {
+    out: &mut Normal,
+) {
     let mut acc = Accumulator::new(active);
     for (i, o) in obs.iter().enumerate() {
         if !excluded.is_empty() && excluded.contains(&i) {
@@ -254,16 +273,34 @@ fn evaluate_with(
         let (r, g) = residual_and_gradient(o, theta);
         acc.add(r, &g, 1.0 / (o.sigma_s * o.sigma_s));
     }
-    acc.finish(theta, model)
+    acc.finish(theta, model, out);
 }
 
+/// Hits summed into the normal equations together, one vector lane each.
+const LANES: usize = 4;
+/// One value per lane.
+type Lanes = [f64; LANES];
+
 /// Normal equations being summed hit by hit.
+///
+/// Hits are gathered in blocks of [`LANES`] and each block is summed lane by
+/// lane: the same products as one hit at a time, in independent lanes the
+/// compiler keeps in vector registers (a hit at a time, the 28 sums of the
+/// upper triangle each waited on the last; this took half the instructions of
+/// an evaluation). The lanes are added together in [`Accumulator::finish`].
 struct Accumulator {
     active: [bool; NP],
     mask: [f64; NP],
-    cost: f64,
-    upper: [[f64; NP]; NP],
-    rhs: [f64; NP],
+    /// The block being gathered: residual, weight and masked gradient per lane.
+    block_r: Lanes,
+    block_w: Lanes,
+    block_g: [Lanes; NP],
+    /// Lanes of the block filled so far.
+    pending: usize,
+    cost: Lanes,
+    /// The upper triangle (the rest stays zero).
+    upper: [[Lanes; NP]; NP],
+    rhs: [Lanes; NP],
 }
 
 impl Accumulator {
@@ -271,55 +308,96 @@ impl Accumulator {
         Self {
             active,
             mask: std::array::from_fn(|a| if active[a] { 1.0 } else { 0.0 }),
-            cost: 0.0,
-            upper: [[0.0; NP]; NP],
-            rhs: [0.0; NP],
+            block_r: [0.0; LANES],
+            block_w: [0.0; LANES],
+            block_g: [[0.0; LANES]; NP],
+            pending: 0,
+            cost: [0.0; LANES],
+            upper: [[[0.0; LANES]; NP]; NP],
+            rhs: [[0.0; LANES]; NP],
         }
     }
 
     /// Adds one hit's residual `r`, gradient `g` and weight `w`; inactive
-    /// parameters get a zero gradient. Without a rate of turn (the last
-    /// parameter) its row and column stay zero and are not summed.
+    /// parameters get a zero gradient.
     #[inline]
     fn add(&mut self, r: f64, g: &[f64; NP], w: f64) {
+        let l = self.pending;
+        self.block_r[l] = r;
+        self.block_w[l] = w;
+        for ((lanes, g), mask) in self.block_g.iter_mut().zip(g).zip(&self.mask) {
+            lanes[l] = g * mask;
+        }
+        self.pending += 1;
+        if self.pending == LANES {
+            self.sum_block();
+        }
+    }
+
+    /// Sums the gathered block into the lanes and empties it. Without a rate of
+    /// turn (the last parameter) its row and column stay zero and are not summed.
+    fn sum_block(&mut self) {
         if self.active[IR] {
-            self.add_first::<NP>(r, g, w);
+            self.sum_block_first::<NP>();
         } else {
             const { assert!(IR == NP - 1) };
-            self.add_first::<{ NP - 1 }>(r, g, w);
+            self.sum_block_first::<{ NP - 1 }>();
         }
+        self.pending = 0;
     }
 
-    /// [`Accumulator::add`] over the first `N` parameters. Plain arrays with
-    /// constant bounds: the compiler unrolls this and drops the bounds checks.
+    /// [`Accumulator::sum_block`] over the first `N` parameters. Plain arrays
+    /// with constant bounds: the compiler unrolls this, drops the bounds checks
+    /// and turns each lane loop into one vector operation.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // the index form is the one that unrolls
-    fn add_first<const N: usize>(&mut self, r: f64, g: &[f64; NP], w: f64) {
-        let g: [f64; NP] = std::array::from_fn(|a| g[a] * self.mask[a]);
-        self.cost += w * r * r;
+    fn sum_block_first<const N: usize>(&mut self) {
+        let (r, w, g) = (&self.block_r, &self.block_w, &self.block_g);
+        for l in 0..LANES {
+            self.cost[l] += w[l] * r[l] * r[l];
+        }
         for a in 0..N {
-            let wa = w * g[a];
-            self.rhs[a] += wa * r;
+            let wa: Lanes = std::array::from_fn(|l| w[l] * g[a][l]);
+            for l in 0..LANES {
+                self.rhs[a][l] += wa[l] * r[l];
+            }
             for b in a..N {
-                self.upper[a][b] += wa * g[b];
+                for l in 0..LANES {
+                    self.upper[a][b][l] += wa[l] * g[b][l];
+                }
             }
         }
     }
 
-    /// Adds the rate prior's pseudo-observation and returns (cost, normal
-    /// matrix, right-hand side), zero on the inactive parameters (the factor,
-    /// `spd::ActiveCholesky`, reads only the active ones).
-    fn finish(self, theta: &ParamVec, model: Model) -> (f64, ParamMat, ParamVec) {
-        let active = self.active;
-        let mut cost = self.cost;
-        let mut n = ParamMat::zeros();
-        let mut rhs = ParamVec::zeros();
-        for a in 0..NP {
-            rhs[a] = self.rhs[a];
-            for b in a..NP {
-                n[(a, b)] = self.upper[a][b];
+    /// Sums a part-filled block, its empty lanes zero (they add exact zeros).
+    fn sum_rest(&mut self) {
+        if self.pending == 0 {
+            return;
+        }
+        for l in self.pending..LANES {
+            self.block_r[l] = 0.0;
+            self.block_w[l] = 0.0;
+            for a in 0..NP {
+                self.block_g[a][l] = 0.0;
             }
         }
+        self.sum_block();
+    }
+
+    /// Adds the rate prior's pseudo-observation and writes the normal
+    /// equations to `out`, zero on the inactive parameters (the factor,
+    /// `spd::ActiveCholesky`, reads only the active ones).
+    fn finish(&mut self, theta: &ParamVec, model: Model, out: &mut Normal) {
+        self.sum_rest();
+        let active = self.active;
+        if active[IR] {
+            self.sum_lanes::<NP>(out);
+        } else {
+            self.sum_lanes::<{ NP - 1 }>(out);
+        }
+        let mut cost = out.cost;
+        let n = &mut out.matrix;
+        let rhs = &mut out.rhs;
         if let (true, Some(prior)) = (active[IR], model.rate_prior) {
             // Beam rate = antenna rate + rate of turn.
             let p = theta[IP];
@@ -340,7 +418,25 @@ impl Accumulator {
                 }
             }
         }
-        (cost, n, rhs)
+        out.cost = cost;
+    }
+
+    /// Writes the sums of the lanes to `out`: the cost, and the right-hand side
+    /// and upper triangle over the first `N` parameters (zero elsewhere).
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // the index form is the one that unrolls
+    fn sum_lanes<const N: usize>(&self, out: &mut Normal) {
+        const { assert!(LANES == 4) };
+        let lanes_sum = |v: &Lanes| (v[0] + v[1]) + (v[2] + v[3]);
+        out.cost = lanes_sum(&self.cost);
+        out.matrix = ParamMat::zeros();
+        out.rhs = ParamVec::zeros();
+        for a in 0..N {
+            out.rhs[a] = lanes_sum(&self.rhs[a]);
+            for b in a..N {
+                out.matrix[(a, b)] = lanes_sum(&self.upper[a][b]);
+            }
+        }
     }
 }
 
@@ -393,7 +489,7 @@ impl PhasedPass {
     /// The normal equations at `self.theta` for `model`, accumulated for
     /// `active`: a phase shift changes each residual by it (re-wrapped) and the
     /// period's gradient by the whole rotations the wrap moved.
-    fn normal(&self, model: Model, active: [bool; NP]) -> (f64, ParamMat, ParamVec) {
+    fn normal(&self, model: Model, active: [bool; NP], out: &mut Normal) {
         let (tn, p) = (self.theta[ITN], self.theta[IP]);
         let mut acc = Accumulator::new(active);
         for h in &self.hits {
@@ -403,7 +499,7 @@ impl PhasedPass {
             g[IP] += dk;
             acc.add(e - dk * p, &g, h.w);
         }
-        acc.finish(&self.theta, model)
+        acc.finish(&self.theta, model, out);
     }
 }
 
@@ -466,10 +562,17 @@ fn fit(
     let active = model.active();
     theta = without_inactive_motion(theta, model);
     let accumulate = score_for.map_or(active, |m| m.active());
-    let (mut cost, mut sup_normal, mut sup_rhs) = match start {
-        Some(pass) if excluded.is_empty() && pass.theta == theta => pass.normal(model, accumulate),
-        _ => evaluate_with(obs, excluded, &theta, model, accumulate),
-    };
+    // The normal equations at `theta` (the superset's, `accumulate`) are
+    // `normals[at]`; a step's are written to the other.
+    let mut normals = [Normal::zeros(); 2];
+    let mut at = 0;
+    match start {
+        Some(pass) if excluded.is_empty() && pass.theta == theta => {
+            pass.normal(model, accumulate, &mut normals[at]);
+        }
+        _ => evaluate_with(obs, excluded, &theta, model, accumulate, &mut normals[at]),
+    }
+    let mut cost = normals[at].cost;
     let mut lambda = 0.0_f64;
     let mut iterations = 0;
     let mut converged = false;
@@ -483,7 +586,7 @@ fn fit(
     let mut untaken_decrease = 0.0;
     while iterations < MAX_ITERATIONS {
         iterations += 1;
-        if !chol.factor(&sup_normal, &active, lambda) {
+        if !chol.factor(&normals[at].matrix, &active, lambda) {
             if lambda == 0.0 {
                 lambda = 1e-9;
                 continue;
@@ -492,7 +595,7 @@ fn fit(
         }
         // The right-hand side of the model's own parameters (the superset's
         // others, accumulated for the score, take no part in the step).
-        let rhs = ParamVec::from_fn(|i, _| if active[i] { sup_rhs[i] } else { 0.0 });
+        let rhs = ParamVec::from_fn(|i, _| if active[i] { normals[at].rhs[i] } else { 0.0 });
         let delta = chol.solve(&rhs);
         let mut candidate = theta + delta;
         candidate[ITN] = wrap_near_zero(candidate[ITN], candidate[IP]);
@@ -505,7 +608,10 @@ fn fit(
             // bias, and it is kept only when significant.)
             return Err(SolveError::NoConvergence { iterations });
         }
-        let step_m = delta[IX].hypot(delta[IY]);
+        // The step's length against POSITION_TOLERANCE_M, squared (libm's
+        // `hypot` guards against overflows a step of metres cannot have).
+        let short_step = delta[IX] * delta[IX] + delta[IY] * delta[IY]
+            < POSITION_TOLERANCE_M * POSITION_TOLERANCE_M;
         // Gauss–Newton's predicted decrease of the cost (chi-square units).
         let predicted_decrease = delta.dot(&rhs);
         if lambda == 0.0 && predicted_decrease.abs() < COST_TOLERANCE {
@@ -519,19 +625,27 @@ fn fit(
             factored_normal = true;
             break;
         }
-        let (c2, n2, r2) = evaluate_with(obs, excluded, &candidate, model, accumulate);
+        let next = 1 - at;
+        evaluate_with(
+            obs,
+            excluded,
+            &candidate,
+            model,
+            accumulate,
+            &mut normals[next],
+        );
+        let c2 = normals[next].cost;
         if c2.is_finite() && c2 <= cost * (1.0 + 1e-12) + 1e-300 {
             theta = candidate;
             cost = c2;
-            sup_normal = n2;
-            sup_rhs = r2;
+            at = next;
             lambda = if lambda > 1e-6 { lambda * 0.1 } else { 0.0 };
-            if step_m < POSITION_TOLERANCE_M {
+            if short_step {
                 converged = true;
                 break;
             }
         } else {
-            if step_m < POSITION_TOLERANCE_M {
+            if short_step {
                 // No downhill step left: we are at the minimum to rounding.
                 converged = true;
                 break;
@@ -546,7 +660,12 @@ fn fit(
         return Err(SolveError::NoConvergence { iterations });
     }
     // Inactive parameters come out with zero variance.
-    if !factored_normal && !chol.factor(&sup_normal, &active, 0.0) {
+    let Normal {
+        matrix: sup_normal,
+        rhs: sup_rhs,
+        ..
+    } = &normals[at];
+    if !factored_normal && !chol.factor(sup_normal, &active, 0.0) {
         return Err(SolveError::DegenerateGeometry { hdop: f64::MAX });
     }
     let cov = chol.inverse();
@@ -556,8 +675,8 @@ fn fit(
         // fitted (the partitioned inverse). At the model's optimum the first is
         // ~0; when the last step was taken without a pass, the normal equations
         // are from before it, and the first is that step's predicted decrease.
-        ActiveCholesky::new(&sup_normal, &accumulate).map_or(f64::INFINITY, |c| {
-            (sup_rhs.dot(&c.solve(&sup_rhs)) - untaken_decrease).max(0.0)
+        ActiveCholesky::new(sup_normal, &accumulate).map_or(f64::INFINITY, |c| {
+            (sup_rhs.dot(&c.solve(sup_rhs)) - untaken_decrease).max(0.0)
         })
     });
     Ok(Fit {
@@ -1029,8 +1148,8 @@ fn obs_exceed(obs: &[Observation], model: Model) -> bool {
 /// whole fit.
 fn velocity_score(obs: &[Observation], excluded: &[usize], fit: &Fit, cv: Model) -> f64 {
     fit.score.unwrap_or_else(|| {
-        let (_, normal, rhs) = evaluate(obs, excluded, &fit.theta, cv);
-        ActiveCholesky::new(&normal, &cv.active())
+        let Normal { matrix, rhs, .. } = evaluate(obs, excluded, &fit.theta, cv);
+        ActiveCholesky::new(&matrix, &cv.active())
             .map_or(f64::INFINITY, |c| rhs.dot(&c.solve(&rhs)))
     })
 }
@@ -1553,7 +1672,7 @@ pub fn crlb(
 ) -> Option<Matrix2<f64>> {
     let mut theta = start_theta(position_m, velocity_mps, period_s);
     theta[ITN] = phase_for(obs, &theta);
-    let (_, normal, _) = evaluate(obs, &[], &theta, model);
+    let normal = evaluate(obs, &[], &theta, model).matrix;
     let inv = ActiveCholesky::new(&normal, &model.active())?.inverse();
     let block = inv.fixed_view::<2, 2>(IX, IX).into_owned();
     block.iter().all(|x| x.is_finite()).then_some(block)
@@ -1610,6 +1729,77 @@ mod tests {
     use super::*;
     use crate::evaluate;
     use crate::sim::track::Track;
+
+    /// The normal equations of `obs` at `theta` summed one hit at a time, in
+    /// the plainest form: `sum w g g^T`, `sum w g r`, `sum w r^2`.
+    fn normal_one_hit_at_a_time(
+        obs: &[Observation],
+        excluded: &[usize],
+        theta: &ParamVec,
+        active: [bool; NP],
+    ) -> Normal {
+        let mut n = Normal::zeros();
+        for (i, o) in obs.iter().enumerate() {
+            if excluded.contains(&i) {
+                continue;
+            }
+            let (r, g) = residual_and_gradient(o, theta);
+            let g = ParamVec::from_fn(|a, _| if active[a] { g[a] } else { 0.0 });
+            let w = 1.0 / (o.sigma_s * o.sigma_s);
+            n.cost += w * r * r;
+            n.rhs += g * (w * r);
+            n.matrix += g * g.transpose() * w;
+        }
+        n
+    }
+
+    #[test]
+    fn the_normal_equations_summed_in_lanes_are_those_summed_hit_by_hit() {
+        let sensors: Vec<Vector2<f64>> =
+            [(0.0, 0.0), (900.0, 40.0), (420.0, 1300.0), (-300.0, 700.0)]
+                .iter()
+                .map(|&(x, y)| Vector2::new(x, y))
+                .collect();
+        let sigmas = [1e-4, 2e-4, 1e-4, 5e-5];
+        let all = synthetic_observations(&sensors, &sigmas, Vector2::new(350.0, 520.0), 2.4, 3);
+        // Off the solution, moving and turning, so that every residual and
+        // gradient entry is non-zero.
+        let mut theta = start_theta(Vector2::new(340.0, 530.0), Vector2::new(1.5, -2.0), 2.41);
+        theta[ITN] = 0.003;
+        theta[IR] = 0.01;
+        let turning = Model {
+            motion: FitMotion::ConstantTurn,
+            period_known: false,
+            rate_prior: None,
+        };
+        let still = Model {
+            motion: FitMotion::Static,
+            period_known: true,
+            rate_prior: None,
+        };
+        // Every fill of the last block, with and without exclusions, and with
+        // the rate of turn's row (summed over all seven) and without it.
+        for model in [turning, still] {
+            for len in 1..=all.len() {
+                for excluded in [vec![], vec![0], vec![1, len / 2]] {
+                    let obs = &all[..len];
+                    let mut got = Normal::zeros();
+                    evaluate_with(obs, &excluded, &theta, model, model.active(), &mut got);
+                    let want = normal_one_hit_at_a_time(obs, &excluded, &theta, model.active());
+                    let close = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-12 * scale;
+                    assert!(close(got.cost, want.cost, want.cost), "{len} {excluded:?}");
+                    let scale = want.matrix.abs().max();
+                    for (g, w) in got.matrix.iter().zip(want.matrix.iter()) {
+                        assert!(close(*g, *w, scale), "{len} {excluded:?}: {g} vs {w}");
+                    }
+                    let scale = want.rhs.abs().max();
+                    for (g, w) in got.rhs.iter().zip(want.rhs.iter()) {
+                        assert!(close(*g, *w, scale), "{len} {excluded:?}: {g} vs {w}");
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn the_portable_rounding_rounds_half_to_even_as_the_standard_library_does() {
@@ -1857,7 +2047,9 @@ mod tests {
         start[IX] += solved.cov[(IX, IX)].sqrt() / 60.0;
         let f = fit(&obs, &[], start, still, Some(cv), None).expect("fit");
         assert_eq!(f.iterations, 1, "it ends on the first step");
-        let (_, n, r) = evaluate_with(&obs, &[], &f.theta, still, cv.active());
+        let mut at_fit = Normal::zeros();
+        evaluate_with(&obs, &[], &f.theta, still, cv.active(), &mut at_fit);
+        let (n, r) = (at_fit.matrix, at_fit.rhs);
         let at_solution = r.dot(
             &ActiveCholesky::new(&n, &cv.active())
                 .expect("positive definite")
