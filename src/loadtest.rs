@@ -600,6 +600,18 @@ pub(crate) fn today() -> String {
     format!("{y:04}-{m:02}-{d:02}")
 }
 
+/// How often `bench ingest` looks whether the engines have drained.
+const INGEST_POLL: Duration = Duration::from_millis(2);
+/// How long the counts must stand still, short of every hit sent, before
+/// `bench ingest` gives up waiting (hits lost before the queue never arrive).
+const INGEST_STALL: Duration = Duration::from_secs(5);
+
+/// Whether every one of `sent` hits has been handled by the daemon: processed
+/// by the engines or dropped at a full queue.
+fn ingest_drained(sent: u64, processed: u64, queue_full: u64) -> bool {
+    processed.saturating_add(queue_full) >= sent
+}
+
 /// `beamfix bench ingest`.
 pub fn ingest(args: &IngestArgs) -> Result<()> {
     let (config, hits, datagrams, speed) =
@@ -620,8 +632,11 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
         let cpu_before = CpuTimes::read();
         let sender = send_thread(addrs.udp, datagrams.clone(), stamps, epoch);
         let udp = metrics.transport(crate::ingest::Transport::Udp);
-        // Wait for the sender, then for the engine to drain (processed stops
-        // moving or catches up with received).
+        // Wait for the sender, then for the engines to drain: every hit sent
+        // processed or dropped at a full queue, or (hits lost before the
+        // queue) the counts standing still. Polled finely, so that the
+        // sustained rate is not cut by the wait itself (at 100 ms a poll, an
+        // engine that kept up with 200,000 hits/s for 10 s showed as 198,000).
         while !sender.is_finished() {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
@@ -630,16 +645,16 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
             .map_err(|_| anyhow::anyhow!("sender thread panicked"))??;
         let mut last = (udp.processed.get(), Instant::now());
         loop {
-            tokio::time::sleep(Duration::from_millis(100)).await;
             let p = udp.processed.get();
-            if p >= udp.received.get() - udp.queue_full.get() && p == last.0 {
+            if ingest_drained(n_hits, p, udp.queue_full.get()) {
                 break;
             }
             if p != last.0 {
                 last = (p, Instant::now());
-            } else if last.1.elapsed() > Duration::from_secs(5) {
+            } else if last.1.elapsed() > INGEST_STALL {
                 break;
             }
+            tokio::time::sleep(INGEST_POLL).await;
         }
         let drain_elapsed = epoch.elapsed();
         let host = host_line(cpu_before);
@@ -681,10 +696,11 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
             n_hits.saturating_sub(received)
         );
         println!(
-            "engine:  {processed} hits in {:.2} s = {:.0} hits/s sustained; {fixes} fixes; \
-             mean grouping+solve {solve_mean_us:.1} us per window",
+            "engine:  {processed} hits in {:.2} s = {:.0} hits/s sustained (the last {:.0} ms \
+             after the last send); {fixes} fixes; mean grouping+solve {solve_mean_us:.1} us per window",
             drain_elapsed.as_secs_f64(),
-            processed as f64 / drain_elapsed.as_secs_f64()
+            processed as f64 / drain_elapsed.as_secs_f64(),
+            drain_elapsed.saturating_sub(send_elapsed).as_secs_f64() * 1e3
         );
         println!("{host}");
         Ok(())
@@ -936,6 +952,14 @@ pub fn memory_child(args: &MemoryChildArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ingest_has_drained_when_every_hit_sent_is_processed_or_dropped_at_the_queue() {
+        assert!(!ingest_drained(1000, 999, 0));
+        assert!(ingest_drained(1000, 1000, 0));
+        assert!(ingest_drained(1000, 990, 10));
+        assert!(!ingest_drained(1000, 980, 10), "ten still to come");
+    }
 
     #[test]
     fn a_small_fleet_makes_time_sorted_hits_for_every_vessel() {

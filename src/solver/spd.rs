@@ -3,13 +3,17 @@
 //! hold every parameter of the most general model, and a fit estimates only some
 //! of them (four of seven for a vessel that holds still).
 //!
-//! The factor and its solutions are to the bit those of nalgebra's `Cholesky`
-//! over the whole matrix with the parameters a fit holds fixed as identity
-//! rows, which the solver used before: each entry is computed by the same
-//! operations in the same order (a test checks it). This one skips the
-//! identity rows and has a kernel of constant size for each size, which took
-//! 2.0 % off `locate`'s instructions (docs/performance.md, tenth session). The
-//! inverse is formed as the solver formed it before, from the triangle.
+//! The factor is to the bit that of nalgebra's `Cholesky` over the whole matrix
+//! with the parameters a fit holds fixed as identity rows, which the solver
+//! used before: each entry is computed by the same operations in the same order
+//! (a test checks it). This one skips the identity rows and has a kernel of
+//! constant size for each size, which took 2.0 % off `locate`'s instructions
+//! (docs/performance.md, tenth session). Its solutions multiply by the
+//! reciprocals of the diagonal, kept with the factor, where nalgebra divides:
+//! the substitutions are chains in which each step waits on the last, and a
+//! division takes several times a multiplication's latency (they agree with
+//! nalgebra's to rounding, tested). The inverse is formed as the solver formed
+//! it before, from the triangle.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -42,6 +46,8 @@ macro_rules! for_size {
 pub struct ActiveCholesky<const N: usize> {
     /// `l[i][j]`, `j <= i < n`, over the active parameters in their order.
     l: [[f64; N]; N],
+    /// `1 / l[i][i]`, `i < n`.
+    inv_diag: [f64; N],
     /// The active parameters' indices into the whole vector: the first `n`.
     index: [usize; N],
     n: usize,
@@ -52,6 +58,7 @@ impl<const N: usize> Default for ActiveCholesky<N> {
     fn default() -> Self {
         Self {
             l: [[0.0; N]; N],
+            inv_diag: [0.0; N],
             index: [0; N],
             n: 0,
         }
@@ -84,7 +91,13 @@ impl<const N: usize> ActiveCholesky<N> {
         self.n = n;
         let positive = for_size!(
             n,
-            factor_kernel::<N>(a, &self.index, 1.0 + damping, &mut self.l)
+            factor_kernel::<N>(
+                a,
+                &self.index,
+                1.0 + damping,
+                &mut self.l,
+                &mut self.inv_diag
+            )
         );
         if !positive {
             self.n = 0;
@@ -99,7 +112,7 @@ impl<const N: usize> ActiveCholesky<N> {
         let mut x = SVector::zeros();
         for_size!(
             self.n,
-            substitute_kernel::<N>(&self.l, &self.index, b, &mut x)
+            substitute_kernel::<N>(&self.l, &self.inv_diag, &self.index, b, &mut x)
         );
         x
     }
@@ -110,19 +123,24 @@ impl<const N: usize> ActiveCholesky<N> {
     #[must_use]
     pub fn inverse(&self) -> SMatrix<f64, N, N> {
         let mut inv = SMatrix::zeros();
-        for_size!(self.n, invert_kernel::<N>(&self.l, &self.index, &mut inv));
+        for_size!(
+            self.n,
+            invert_kernel::<N>(&self.l, &self.inv_diag, &self.index, &mut inv)
+        );
         inv
     }
 }
 
 /// Factors the `M` active rows and columns of `a` (at `index`), its diagonal
-/// times `diagonal_scale`, into `out`; whether every pivot was positive.
+/// times `diagonal_scale`, into `out`, and the reciprocals of its diagonal
+/// into `out_inv_diag`; whether every pivot was positive.
 #[allow(clippy::needless_range_loop)] // index loops over the triangle
 fn factor_kernel<const N: usize, const M: usize>(
     a: &SMatrix<f64, N, N>,
     index: &[usize; N],
     diagonal_scale: f64,
     out: &mut [[f64; N]; N],
+    out_inv_diag: &mut [f64; N],
 ) -> bool {
     let mut l = [[0.0; M]; M];
     for j in 0..M {
@@ -153,6 +171,7 @@ fn factor_kernel<const N: usize, const M: usize>(
         for i in j..M {
             out[i][j] = l[i][j];
         }
+        out_inv_diag[j] = 1.0 / l[j][j];
     }
     true
 }
@@ -160,6 +179,7 @@ fn factor_kernel<const N: usize, const M: usize>(
 /// `x` (at `index`) from `L L^T x = b` over the first `M` parameters.
 fn substitute_kernel<const N: usize, const M: usize>(
     l: &[[f64; N]; N],
+    inv_diag: &[f64; N],
     index: &[usize; N],
     b: &SVector<f64, N>,
     x: &mut SVector<f64, N>,
@@ -170,7 +190,7 @@ fn substitute_kernel<const N: usize, const M: usize>(
     }
     // L y' = y, then L^T x = y'.
     for i in 0..M {
-        let c = y[i] / l[i][i];
+        let c = y[i] * inv_diag[i];
         y[i] = c;
         for r in i + 1..M {
             y[r] -= c * l[r][i];
@@ -181,7 +201,7 @@ fn substitute_kernel<const N: usize, const M: usize>(
         for r in i + 1..M {
             dot += l[r][i] * y[r];
         }
-        y[i] = (y[i] - dot) / l[i][i];
+        y[i] = (y[i] - dot) * inv_diag[i];
     }
     for i in 0..M {
         x[index[i]] = y[i];
@@ -192,15 +212,12 @@ fn substitute_kernel<const N: usize, const M: usize>(
 #[allow(clippy::needless_range_loop)] // index loops over the triangle
 fn invert_kernel<const N: usize, const M: usize>(
     l: &[[f64; N]; N],
+    inv_diag: &[f64; N],
     index: &[usize; N],
     inv: &mut SMatrix<f64, N, N>,
 ) {
     // `w = L^-1`, lower triangular, by forward substitution column by column.
     let mut w = [[0.0; M]; M];
-    let mut inv_diag = [0.0; M];
-    for i in 0..M {
-        inv_diag[i] = 1.0 / l[i][i];
-    }
     for j in 0..M {
         w[j][j] = inv_diag[j];
         for i in j + 1..M {
@@ -238,6 +255,31 @@ mod tests {
     /// solver's are: metres, m/s, seconds), with the inactive parameters' rows
     /// and columns the identity, as nalgebra needs them to leave the active
     /// ones alone.
+    /// Our solution against nalgebra's: a multiplication by the reciprocal
+    /// where nalgebra divides leaves them the same to rounding, which the
+    /// substitutions amplify by the matrix's condition (up to about 1e8 for
+    /// these, `normal_matrix`): each entry within `SOLUTION_RELATIVE` of its
+    /// own size (seen: under 1e-12); zero on the inactive parameters.
+    fn assert_same_solution(
+        ours: &SVector<f64, N>,
+        theirs: &SVector<f64, N>,
+        active: &[bool; N],
+        case: usize,
+    ) {
+        const SOLUTION_RELATIVE: f64 = 1e-10;
+        for i in 0..N {
+            let (o, t) = (ours[i], theirs[i]);
+            if active[i] {
+                assert!(
+                    (o - t).abs() <= SOLUTION_RELATIVE * t.abs(),
+                    "case {case}, x[{i}]: {o} vs {t}"
+                );
+            } else {
+                assert_eq!(o, 0.0, "case {case}, x[{i}]");
+            }
+        }
+    }
+
     fn normal_matrix(rng: &mut ChaCha8Rng, active: &[bool; N]) -> SMatrix<f64, N, N> {
         let scale: [f64; N] = [1e4, 1e4, 1e3, 1e3, 1.0, 1e2, 1e1];
         let mut n = SMatrix::<f64, N, N>::zeros();
@@ -299,7 +341,8 @@ mod tests {
     }
 
     #[test]
-    fn factor_and_solve_are_nalgebras_to_the_bit_without_reading_the_inactive_rows() {
+    fn the_factor_is_nalgebras_to_the_bit_and_its_solution_to_rounding_without_reading_the_inactive_rows(
+    ) {
         for_random_normal_matrices(7, 500, |case, rng, active, a| {
             let b = rhs(rng, &active);
             let theirs = nalgebra::Cholesky::new(a).expect("positive definite");
@@ -314,14 +357,7 @@ mod tests {
                     );
                 }
             }
-            let (x_ours, x_theirs) = (ours.solve(&b), theirs.solve(&b));
-            for i in 0..N {
-                assert_eq!(
-                    x_ours[i].to_bits(),
-                    x_theirs[i].to_bits(),
-                    "case {case}, x[{i}]"
-                );
-            }
+            assert_same_solution(&ours.solve(&b), &theirs.solve(&b), &active, case);
         });
     }
 
@@ -371,7 +407,7 @@ mod tests {
             let mut ours = ActiveCholesky::default();
             assert!(ours.factor(&a, &active, lambda), "case {case}");
             let theirs = nalgebra::Cholesky::new(damped).expect("positive definite");
-            assert_eq!(ours.solve(&b), theirs.solve(&b), "case {case}");
+            assert_same_solution(&ours.solve(&b), &theirs.solve(&b), &active, case);
         });
     }
 

@@ -154,7 +154,7 @@ const INV_SPEED_OF_LIGHT_S_PER_M: f64 = 1.0 / SPEED_OF_LIGHT_MPS;
 /// The vessel is at `q(t) = p + v t + r J v t^2 / 2` (`J` turns a vector a quarter
 /// turn clockwise, `r` is the rate of turn, clockwise positive); the hit is logged
 /// one propagation delay after the beam points at the sensor.
-#[inline]
+#[inline(always)]
 fn residual_and_gradient(o: &Observation, theta: &ParamVec) -> (f64, [f64; NP]) {
     let t = o.t_s;
     let (p, tn, r) = (theta[IP], theta[ITN], theta[IR]);
