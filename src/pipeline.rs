@@ -378,8 +378,10 @@ impl Pipeline {
         }
         let sensors_of = |used: &dyn Fn(usize) -> bool| {
             let mut s: Vec<SensorIndex> = Vec::with_capacity(hits.len());
+            let mut seen = 0_u64;
             for (i, h) in hits.iter().enumerate() {
-                if used(i) && !s.contains(&h.sensor) {
+                if used(i) && solver::first_sighting(&mut seen, h.sensor, || s.contains(&h.sensor))
+                {
                     s.push(h.sensor);
                 }
             }

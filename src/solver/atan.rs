@@ -1,7 +1,8 @@
-//! A branch-light `atan2` for the least-squares solver's inner loop, accurate to
-//! a few units in the last place (under 1e-15 rad, where the solver needs 1e-12:
-//! a bearing error of 1e-12 rad is a micrometre at a kilometre), at well under
-//! half the instructions of libm's, which handles every input class.
+//! A branch-light `atan2` for the least-squares solver's inner loop (and the
+//! orientation of every fix's ellipse), accurate to a few units in the last
+//! place (under 1e-15 rad, where the solver needs 1e-12: a bearing error of
+//! 1e-12 rad is a micrometre at a kilometre), at well under half the
+//! instructions of libm's, which handles every input class.
 //!
 //! Method: the octant is folded away (|y| and |x| ordered so that the ratio is in
 //! [0, 1]), the ratio is moved next to zero by the addition formula

@@ -247,25 +247,37 @@ fn mirror_cov(c: &Matrix2<f64>) -> Matrix2<f64> {
     Matrix2::new(c[(0, 0)], -c[(0, 1)], -c[(1, 0)], c[(1, 1)])
 }
 
-/// Number of distinct sensors among the observations: a bit set over the
-/// sensor indices, which are small (a network's order in its config).
+/// Number of distinct sensors among the observations.
 #[must_use]
 pub fn distinct_sensors(obs: &[Observation]) -> usize {
-    // A network's first 64 sensors as bits; the pairwise test beyond them.
     let mut seen = 0_u64;
     let mut n = 0;
     for (i, o) in obs.iter().enumerate() {
-        let fresh = match 1_u64.checked_shl(u32::from(o.sensor.0)) {
-            Some(bit) => {
-                let fresh = seen & bit == 0;
-                seen |= bit;
-                fresh
-            }
-            None => !obs[..i].iter().any(|p| p.sensor == o.sensor),
-        };
+        let fresh = first_sighting(&mut seen, o.sensor, || {
+            obs[..i].iter().any(|p| p.sensor == o.sensor)
+        });
         n += usize::from(fresh);
     }
     n
+}
+
+/// Whether `sensor` is seen here for the first time, and marks it seen: `seen`
+/// holds a network's first 64 sensors as bits (sensor indices are small, a
+/// network's order in its config); beyond them `seen_before` searches the
+/// caller's earlier ones.
+pub fn first_sighting(
+    seen: &mut u64,
+    sensor: SensorIndex,
+    seen_before: impl FnOnce() -> bool,
+) -> bool {
+    match 1_u64.checked_shl(u32::from(sensor.0)) {
+        Some(bit) => {
+            let fresh = *seen & bit == 0;
+            *seen |= bit;
+            fresh
+        }
+        None => !seen_before(),
+    }
 }
 
 /// Relative distance from the hint beyond which an interval is not a period sample.

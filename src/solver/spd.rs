@@ -251,10 +251,6 @@ mod tests {
 
     const N: usize = 7;
 
-    /// A random positive-definite matrix of badly scaled parameters (as the
-    /// solver's are: metres, m/s, seconds), with the inactive parameters' rows
-    /// and columns the identity, as nalgebra needs them to leave the active
-    /// ones alone.
     /// Our solution against nalgebra's: a multiplication by the reciprocal
     /// where nalgebra divides leaves them the same to rounding, which the
     /// substitutions amplify by the matrix's condition (up to about 1e8 for
@@ -280,6 +276,10 @@ mod tests {
         }
     }
 
+    /// A random positive-definite matrix of badly scaled parameters (as the
+    /// solver's are: metres, m/s, seconds), with the inactive parameters' rows
+    /// and columns the identity, as nalgebra needs them to leave the active
+    /// ones alone.
     fn normal_matrix(rng: &mut ChaCha8Rng, active: &[bool; N]) -> SMatrix<f64, N, N> {
         let scale: [f64; N] = [1e4, 1e4, 1e3, 1e3, 1.0, 1e2, 1e1];
         let mut n = SMatrix::<f64, N, N>::zeros();
@@ -341,8 +341,7 @@ mod tests {
     }
 
     #[test]
-    fn the_factor_is_nalgebras_to_the_bit_and_its_solution_to_rounding_without_reading_the_inactive_rows(
-    ) {
+    fn the_factor_is_nalgebras_to_the_bit_and_solves_to_rounding_without_the_inactive_rows() {
         for_random_normal_matrices(7, 500, |case, rng, active, a| {
             let b = rhs(rng, &active);
             let theirs = nalgebra::Cholesky::new(a).expect("positive definite");

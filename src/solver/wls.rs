@@ -154,6 +154,10 @@ const INV_SPEED_OF_LIGHT_S_PER_M: f64 = 1.0 / SPEED_OF_LIGHT_MPS;
 /// The vessel is at `q(t) = p + v t + r J v t^2 / 2` (`J` turns a vector a quarter
 /// turn clockwise, `r` is the rate of turn, clockwise positive); the hit is logged
 /// one propagation delay after the beam points at the sensor.
+///
+/// Always inlined: compiled as a call, its results went back through memory
+/// and its terms of `theta` were recomputed for every hit (inlined, `locate`
+/// took 5.8 % fewer instructions; docs/performance.md, fifteenth session).
 #[inline(always)]
 fn residual_and_gradient(o: &Observation, theta: &ParamVec) -> (f64, [f64; NP]) {
     let t = o.t_s;
@@ -284,10 +288,11 @@ type Lanes = [f64; LANES];
 /// Normal equations being summed hit by hit.
 ///
 /// Hits are gathered in blocks of [`LANES`] and each block is summed lane by
-/// lane: the same products as one hit at a time, in independent lanes the
-/// compiler keeps in vector registers (a hit at a time, the 28 sums of the
-/// upper triangle each waited on the last; this took half the instructions of
-/// an evaluation). The lanes are added together in [`Accumulator::finish`].
+/// lane: the same products as one hit at a time, in independent lanes that the
+/// compiler turns into vector operations (a hit at a time, each of the 28 sums
+/// of the upper triangle waited on its own last addition). The lanes are added
+/// together in [`Accumulator::finish`]. This took 2.6 % off `locate`'s
+/// instructions (docs/performance.md, fifteenth session).
 struct Accumulator {
     active: [bool; NP],
     mask: [f64; NP],
