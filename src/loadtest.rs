@@ -245,16 +245,37 @@ pub fn histogram_quantile(h: &prometheus::Histogram, q: f64) -> f64 {
 /// of `/proc/net/udp`), if it can be read.
 #[must_use]
 pub fn kernel_udp_drops(port: u16) -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/net/udp").ok()?;
+    udp_socket_stats(port).map(|s| s.drops)
+}
+
+/// A UDP socket as `/proc/net/udp` shows it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UdpSocketStats {
+    /// Bytes waiting in its receive queue (the `rx_queue` column, hexadecimal).
+    pub rx_queue_bytes: u64,
+    /// Datagrams the kernel dropped on it (the last column).
+    pub drops: u64,
+}
+
+/// The IPv4 UDP socket bound to `port`, if `/proc/net/udp` can be read.
+#[must_use]
+pub fn udp_socket_stats(port: u16) -> Option<UdpSocketStats> {
+    parse_udp_socket_stats(&std::fs::read_to_string("/proc/net/udp").ok()?, port)
+}
+
+/// [`udp_socket_stats`] from the text of `/proc/net/udp`.
+fn parse_udp_socket_stats(text: &str, port: u16) -> Option<UdpSocketStats> {
     let port_hex = format!(":{port:04X}");
     text.lines().skip(1).find_map(|l| {
         let fields: Vec<&str> = l.split_whitespace().collect();
-        let local = fields.get(1)?;
-        if local.ends_with(&port_hex) {
-            fields.last()?.parse().ok()
-        } else {
-            None
+        if !fields.get(1)?.ends_with(&port_hex) {
+            return None;
         }
+        let (_, rx_hex) = fields.get(4)?.split_once(':')?;
+        Some(UdpSocketStats {
+            rx_queue_bytes: u64::from_str_radix(rx_hex, 16).ok()?,
+            drops: fields.last()?.parse().ok()?,
+        })
     })
 }
 
@@ -606,10 +627,25 @@ const INGEST_POLL: Duration = Duration::from_millis(2);
 /// `bench ingest` gives up waiting (hits lost before the queue never arrive).
 const INGEST_STALL: Duration = Duration::from_secs(5);
 
-/// Whether every one of `sent` hits has been handled by the daemon: processed
-/// by the engines or dropped at a full queue.
-fn ingest_drained(sent: u64, processed: u64, queue_full: u64) -> bool {
-    processed.saturating_add(queue_full) >= sent
+/// The daemon's counts and its socket's queue at one look, for [`ingest_drained`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct DrainLook {
+    received: u64,
+    processed: u64,
+    queue_full: u64,
+    /// Whether the socket's receive queue is empty (`false` when unknown).
+    socket_empty: bool,
+}
+
+/// Whether the daemon has handled every one of `sent` hits, from two looks
+/// one poll apart: every hit sent processed or dropped at a full queue, or,
+/// when the kernel dropped some at the socket, every hit received handled
+/// with nothing left in the socket, at both looks (so that a datagram read
+/// from the socket but not yet counted as received is not missed).
+fn ingest_drained(sent: u64, before: DrainLook, now: DrainLook) -> bool {
+    let handled = |l: &DrainLook| l.processed.saturating_add(l.queue_full);
+    let settled = |l: &DrainLook| l.socket_empty && handled(l) >= l.received;
+    handled(&now) >= sent || (settled(&before) && settled(&now) && before == now)
 }
 
 /// `beamfix bench ingest`.
@@ -643,17 +679,33 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
         let send_elapsed = sender
             .join()
             .map_err(|_| anyhow::anyhow!("sender thread panicked"))??;
-        let mut last = (udp.processed.get(), Instant::now());
+        let udp_port = addrs.udp.port();
+        let look = || {
+            let (received, processed, queue_full) =
+                (udp.received.get(), udp.processed.get(), udp.queue_full.get());
+            // The socket is read only once the daemon has handled all it received.
+            let socket_empty = processed.saturating_add(queue_full) >= received
+                && udp_socket_stats(udp_port).is_some_and(|s| s.rx_queue_bytes == 0);
+            DrainLook {
+                received,
+                processed,
+                queue_full,
+                socket_empty,
+            }
+        };
+        let mut before = look();
+        let mut last_move = Instant::now();
         loop {
-            let p = udp.processed.get();
-            if ingest_drained(n_hits, p, udp.queue_full.get()) {
+            let now = look();
+            if ingest_drained(n_hits, before, now) {
                 break;
             }
-            if p != last.0 {
-                last = (p, Instant::now());
-            } else if last.1.elapsed() > INGEST_STALL {
+            if now.processed != before.processed {
+                last_move = Instant::now();
+            } else if last_move.elapsed() > INGEST_STALL {
                 break;
             }
+            before = now;
             tokio::time::sleep(INGEST_POLL).await;
         }
         let drain_elapsed = epoch.elapsed();
@@ -954,11 +1006,49 @@ mod tests {
     use super::*;
 
     #[test]
-    fn ingest_has_drained_when_every_hit_sent_is_processed_or_dropped_at_the_queue() {
-        assert!(!ingest_drained(1000, 999, 0));
-        assert!(ingest_drained(1000, 1000, 0));
-        assert!(ingest_drained(1000, 990, 10));
-        assert!(!ingest_drained(1000, 980, 10), "ten still to come");
+    fn ingest_has_drained_when_every_hit_sent_is_handled_or_the_socket_is_settled() {
+        let look = |received, processed, queue_full, socket_empty| DrainLook {
+            received,
+            processed,
+            queue_full,
+            socket_empty,
+        };
+        let busy = look(900, 850, 0, false);
+        // Every hit sent processed, or dropped at the full queue.
+        assert!(ingest_drained(1000, busy, look(1000, 1000, 0, true)));
+        assert!(ingest_drained(1000, busy, look(1000, 990, 10, true)));
+        assert!(
+            !ingest_drained(1000, busy, look(1000, 980, 10, true)),
+            "ten to come"
+        );
+        // Some lost at the socket: everything received handled and nothing
+        // waiting, at two looks alike.
+        let settled = look(950, 950, 0, true);
+        assert!(ingest_drained(1000, settled, settled));
+        assert!(!ingest_drained(1000, busy, settled), "one look only");
+        assert!(
+            !ingest_drained(1000, look(940, 940, 0, true), settled),
+            "the counts moved between the looks"
+        );
+        let waiting = look(950, 950, 0, false);
+        assert!(
+            !ingest_drained(1000, waiting, waiting),
+            "datagrams in the socket"
+        );
+    }
+
+    #[test]
+    fn a_udp_socket_is_read_from_proc_net_udp_by_its_port() {
+        let text = "   sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode ref pointer drops\n\
+            10362: 0100007F:EC09 00000000:0000 07 00000000:00000340 00:00000000 00000000     0        0 240972 2 00000000a313e477 17\n";
+        assert_eq!(
+            parse_udp_socket_stats(text, 0xEC09),
+            Some(UdpSocketStats {
+                rx_queue_bytes: 0x340,
+                drops: 17
+            })
+        );
+        assert_eq!(parse_udp_socket_stats(text, 0xEC0A), None);
     }
 
     #[test]
