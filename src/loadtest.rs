@@ -668,11 +668,11 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
         let cpu_before = CpuTimes::read();
         let sender = send_thread(addrs.udp, datagrams.clone(), stamps, epoch);
         let udp = metrics.transport(crate::ingest::Transport::Udp);
-        // Wait for the sender, then for the engines to drain: every hit sent
-        // processed or dropped at a full queue, or (hits lost before the
-        // queue) the counts standing still. Polled finely, so that the
-        // sustained rate is not cut by the wait itself (at 100 ms a poll, an
-        // engine that kept up with 200,000 hits/s for 10 s showed as 198,000).
+        // Wait for the sender, then for the engines to drain (`ingest_drained`),
+        // or for the counts to stand still for INGEST_STALL. Polled finely, so
+        // that the sustained rate is not cut by the wait itself (at 100 ms a
+        // poll, an engine that kept up with 200,000 hits/s for 10 s showed as
+        // 198,000).
         while !sender.is_finished() {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
@@ -1082,6 +1082,19 @@ mod tests {
         };
         assert_eq!(probe_stream_message(fix), expected);
         assert_eq!(probe_by_parsing(fix), expected);
+        // The message as the daemon writes it (`FixRecord::write_stream_message`).
+        let track = crate::sim::track::Track::fixed(nalgebra::Vector2::new(60.0, -40.0), 0.4);
+        let (config, _, real) = crate::evaluate::steady_window(track);
+        let mut written = Vec::new();
+        crate::records::FixRecord::new(&real, &config.network)
+            .write_stream_message(real.t_ns + 1_234, &mut written);
+        let written = String::from_utf8(written).expect("utf-8");
+        let expected = StreamProbe::Fix {
+            emitter: real.emitter.as_str().into(),
+            last_hit_t_ns: real.t_ns + 1_234,
+        };
+        assert_eq!(probe_stream_message(&written), expected, "{written}");
+        assert_eq!(probe_by_parsing(&written), expected, "{written}");
         // An escaped id is unescaped (by parsing), not cut at its quote.
         let escaped = r#"{"type":"fix","emitter":"E-\"q\"","t_ns":1,"last_hit_t_ns":-7}"#;
         assert_eq!(
