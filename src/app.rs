@@ -176,6 +176,7 @@ impl App {
             None
         };
         warn_about_access(&config);
+        let policy = crate::sched::Policy::of_config(config.server.realtime_priority);
         if config.auth.tcp_tls.is_none() {
             tracing::info!("TCP ingest is plain text (no auth.tcp_tls_cert_path)");
         }
@@ -187,6 +188,7 @@ impl App {
             network = %config.network.name,
             sensors = config.network.len(),
             method = config.solver.method.as_str(),
+            threads = %policy,
             "listening"
         );
         Ok(Self {
@@ -258,6 +260,7 @@ impl App {
             });
             r.recorder
         });
+        let engine_policy = crate::sched::Policy::of_config(config.server.realtime_priority);
         let mut snapshot_rxs = Vec::with_capacity(hit_rxs.len());
         for (shard, hit_rx) in hit_rxs.into_iter().enumerate() {
             let (snapshot_tx, snapshot_rx) = watch::channel(Arc::new(Snapshot::default()));
@@ -287,11 +290,26 @@ impl App {
                 shard: u16::try_from(shard).unwrap_or(u16::MAX),
                 seq: 0,
             };
-            // Solving is CPU-bound: each engine gets a thread of its own (from the
-            // blocking pool) rather than a runtime worker, so it never delays the
-            // socket tasks and the kernel schedules it fairly against them.
+            // Solving is CPU-bound: each engine gets a thread of its own rather
+            // than a runtime worker, so it never delays the socket tasks and the
+            // kernel schedules it fairly against them (or, with
+            // `server.realtime_priority`, at their real-time priority: `sched`). The
+            // thread is named `engine-N` for `top -H`; a tracked task waits for
+            // it, so that shutdown waits for the engine to drain.
             let runtime = tokio::runtime::Handle::current();
-            tasks.spawn_blocking(move || runtime.block_on(driver.run(hit_rx)));
+            let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
+            std::thread::Builder::new()
+                .name(format!("engine-{shard}"))
+                .spawn(move || {
+                    crate::sched::enter_or_warn(engine_policy, "engine");
+                    runtime.block_on(driver.run(hit_rx));
+                    let _ = done_tx.send(());
+                })
+                .context("start an engine thread")?;
+            tasks.spawn(async move {
+                // An engine that panicked drops the sender: done all the same.
+                let _ = done_rx.await;
+            });
         }
         // The engines hold the only handles now: the recorder thread ends when they
         // have drained their queues and stopped.

@@ -300,12 +300,19 @@ pub fn simulate(args: &SimulateArgs) -> Result<()> {
     Ok(())
 }
 
-/// The multi-threaded tokio runtime the daemon commands run on.
+/// The multi-threaded tokio runtime the benchmarks and tools run on (every
+/// thread at the ordinary policy).
 pub fn runtime() -> Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()
-        .context("start the async runtime")
+    crate::sched::runtime(crate::sched::Policy::Normal).context("start the async runtime")
+}
+
+/// The daemon's runtime: its workers under the policy of
+/// `server.realtime_priority`, checked first so that a daemon that may not have
+/// it stops here with the reason.
+pub fn daemon_runtime(config: &Config) -> Result<tokio::runtime::Runtime> {
+    let policy = crate::sched::Policy::of_config(config.server.realtime_priority);
+    policy.check().context("server.realtime_priority")?;
+    crate::sched::runtime(policy).context("start the async runtime")
 }
 
 /// Loads a service config (or the embedded default) with environment overrides.
@@ -327,7 +334,7 @@ pub fn load_service_config(path: Option<&Path>) -> Result<Config> {
 pub fn serve(args: &ServeArgs) -> Result<()> {
     let mut config = load_service_config(args.config.as_deref())?;
     args.listen.apply(&mut config);
-    let runtime = runtime()?;
+    let runtime = daemon_runtime(&config)?;
     let result = runtime.block_on(async {
         let app = crate::app::App::bind(config).await?;
         let shutdown = tokio_util::sync::CancellationToken::new();
@@ -352,7 +359,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     let mut config = load_service_config(None)?;
     args.listen.apply(&mut config);
     let scenario = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).context("scenario")?;
-    let runtime = runtime()?;
+    let runtime = daemon_runtime(&config)?;
     let result = runtime.block_on(crate::app::demo(config, scenario, args.speed));
     runtime.shutdown_timeout(std::time::Duration::from_secs(1));
     result

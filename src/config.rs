@@ -720,6 +720,7 @@ pub struct RawServer {
     pub metrics_addr: std::net::SocketAddr,
     pub hit_queue_capacity: usize,
     pub engine_shards: usize,
+    pub realtime_priority: u8,
     pub udp_recv_buffer_bytes: usize,
     pub tcp_max_connections: usize,
     pub tcp_idle_timeout_s: f64,
@@ -745,6 +746,7 @@ impl Default for RawServer {
             metrics_addr: loopback(9100),
             hit_queue_capacity: 65_536,
             engine_shards: 0,
+            realtime_priority: 0,
             udp_recv_buffer_bytes: 4 << 20,
             tcp_max_connections: 256,
             tcp_idle_timeout_s: 300.0,
@@ -802,6 +804,10 @@ pub struct ServerConfig {
     /// [`auto_engine_shards`]); emitters are divided among them by a hash of
     /// their id, and each task alone owns its emitters' pipeline and tracks.
     pub engine_shards: usize,
+    /// 0 (the default): every thread at the ordinary policy. N (1-98): the
+    /// engine threads and the runtime's workers under `SCHED_RR` at N
+    /// ([`crate::sched`]).
+    pub realtime_priority: u8,
     /// Requested kernel receive buffer of the UDP socket (the kernel may cap it).
     pub udp_recv_buffer_bytes: usize,
     pub tcp_max_connections: usize,
@@ -867,6 +873,16 @@ impl ServerConfig {
                         key: "server.engine_shards",
                         requirement: "0 (one per core) or between 1 and 64",
                         value: n as f64,
+                    })
+                }
+            },
+            realtime_priority: match raw.realtime_priority {
+                p @ 0..=crate::sched::MAX_REALTIME_PRIORITY => p,
+                p => {
+                    return Err(ConfigError::OutOfRange {
+                        key: "server.realtime_priority",
+                        requirement: "0 (off) or between 1 and 98",
+                        value: f64::from(p),
                     })
                 }
             },
@@ -1205,6 +1221,32 @@ mod daemon_config_tests {
         )
         .expect_err("unknown key");
         assert!(err.to_string().contains("http_adr"), "{err}");
+    }
+
+    #[test]
+    fn a_realtime_priority_is_off_by_default_and_above_98_is_rejected() {
+        assert_eq!(
+            Config::from_toml(EMBEDDED_DEFAULT)
+                .expect("valid")
+                .server
+                .realtime_priority,
+            0
+        );
+        let c = Config::from_toml_with_env(
+            EMBEDDED_DEFAULT,
+            vars(&[("BEAMFIX_SERVER__REALTIME_PRIORITY", "98")]),
+        )
+        .expect("valid");
+        assert_eq!(c.server.realtime_priority, 98);
+        let err = Config::from_toml_with_env(
+            EMBEDDED_DEFAULT,
+            vars(&[("BEAMFIX_SERVER__REALTIME_PRIORITY", "99")]),
+        )
+        .expect_err("out of range");
+        assert!(
+            err.to_string().contains("server.realtime_priority"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -56,6 +56,8 @@
 //!   engines add their per-hit series locally and flush them per batch, in
 //!   `app`).
 //! - [`app`]: binds, owns channels, runs the tasks, graceful shutdown.
+//! - [`sched`]: the optional real-time priorities of the engine threads and the
+//!   runtime's workers (`server.realtime_priority`), and the runtime they make.
 //! - [`feed`]: the simulator as a live sensor network (UDP/TCP sender).
 //! - [`loadtest`]: the loopback ingest, latency and memory benchmarks.
 //! - [`recording`]: every hit, fix and no-fix into SQLite off the engine threads
@@ -63,8 +65,8 @@
 //! - [`soak`]: `beamfix bench soak`, the daemon as a process at a fixed rate for
 //!   a bounded time: loss, latency, memory per interval.
 //!
-//! Invariant: only `ingest`, `publish`, `app`, `feed`, `loadtest`, `soak` and
-//! `cli` (to start a runtime) use tokio; `tracker`, `sensor_status`, `engine`,
+//! Invariant: only `ingest`, `publish`, `app`, `feed`, `loadtest`, `soak`,
+//! `sched` and `cli` (to start a runtime) use tokio; `tracker`, `sensor_status`, `engine`,
 //! `ingest::frame`, `publish::outbox` and `publish::subscription` are pure and take
 //! time as an argument, as are `integrity`, `auth`, `admission` and `api_access`
 //! (one test in `engine` checks them all).
@@ -102,6 +104,7 @@ pub mod plan;
 pub mod publish;
 pub mod recording;
 pub mod records;
+pub mod sched;
 pub mod sensor_status;
 pub mod sim;
 pub mod soak;

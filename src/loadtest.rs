@@ -86,6 +86,11 @@ pub struct LatencyArgs {
     /// ones came.
     #[arg(long)]
     pub arrivals: Option<std::path::PathBuf>,
+    /// Run the daemon with `server.realtime_priority` at this (0: off), and the
+    /// bench's sender and client threads at the same priority (they share its
+    /// runtime).
+    #[arg(long, default_value_t = 0)]
+    pub realtime_priority: u8,
     #[command(flatten)]
     pub fleet: FleetArgs,
 }
@@ -575,8 +580,10 @@ fn send_thread(
     datagrams: Arc<Vec<Datagram>>,
     sent_at_ns: Arc<Vec<AtomicU64>>,
     epoch: Instant,
+    policy: crate::sched::Policy,
 ) -> std::thread::JoinHandle<Result<Duration>> {
     std::thread::spawn(move || {
+        crate::sched::enter_or_warn(policy, "bench sender");
         let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
         let start = Instant::now();
         for (i, d) in datagrams.iter().enumerate() {
@@ -666,7 +673,13 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
         let stamps = Arc::new((0..datagrams.len()).map(|_| AtomicU64::new(0)).collect());
         let epoch = Instant::now();
         let cpu_before = CpuTimes::read();
-        let sender = send_thread(addrs.udp, datagrams.clone(), stamps, epoch);
+        let sender = send_thread(
+            addrs.udp,
+            datagrams.clone(),
+            stamps,
+            epoch,
+            crate::sched::Policy::Normal,
+        );
         let udp = metrics.transport(crate::ingest::Transport::Udp);
         // Wait for the sender, then for the engines to drain (`ingest_drained`),
         // or for the counts to stand still for INGEST_STALL. Polled finely, so
@@ -778,7 +791,15 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
     }
     let n_hits = hits.len();
     drop(hits);
-    let rt = runtime()?;
+    anyhow::ensure!(
+        args.realtime_priority <= crate::sched::MAX_REALTIME_PRIORITY,
+        "--realtime-priority is at most {}",
+        crate::sched::MAX_REALTIME_PRIORITY
+    );
+    let mut config = config;
+    config.server.realtime_priority = args.realtime_priority;
+    let rt = crate::cli::daemon_runtime(&config).context("--realtime-priority")?;
+    let policy = crate::sched::Policy::of_config(args.realtime_priority);
     rt.block_on(async {
         let app = App::bind(loopback(config)).await?;
         let addrs = app.addrs();
@@ -818,7 +839,13 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
         let stamps: Arc<Vec<AtomicU64>> =
             Arc::new((0..datagrams.len()).map(|_| AtomicU64::new(0)).collect());
         let cpu_before = CpuTimes::read();
-        let sender = send_thread(addrs.udp, datagrams.clone(), stamps.clone(), epoch);
+        let sender = send_thread(
+            addrs.udp,
+            datagrams.clone(),
+            stamps.clone(),
+            epoch,
+            policy,
+        );
         while !sender.is_finished() {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }

@@ -61,6 +61,12 @@ pub struct SoakArgs {
     /// Record to this SQLite file while soaking (`[recording]` on).
     #[arg(long)]
     pub recording: Option<PathBuf>,
+    /// Run the daemon with `server.realtime_priority` at this (0: off), and the
+    /// bench's own sender and WebSocket client at the same priority, as they
+    /// stand for machines of their own (sensors, a dashboard) that do not wait
+    /// behind the daemon's threads.
+    #[arg(long, default_value_t = 0)]
+    pub realtime_priority: u8,
     /// Also write the per-interval table as CSV here.
     #[arg(long)]
     pub csv: Option<PathBuf>,
@@ -90,6 +96,12 @@ fn spawn_daemon(args: &SoakArgs, config_path: &std::path::Path) -> Result<Daemon
         .env("BEAMFIX_LOG", "warn,beamfix::app=info")
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
+    if args.realtime_priority > 0 {
+        cmd.env(
+            "BEAMFIX_SERVER__REALTIME_PRIORITY",
+            args.realtime_priority.to_string(),
+        );
+    }
     if let Some(path) = &args.recording {
         cmd.env("BEAMFIX_RECORDING__ENABLED", "true")
             .env("BEAMFIX_RECORDING__PATH", path);
@@ -438,6 +450,13 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         args.rate > 0 && args.duration_s > 0.0 && args.interval_s > 0.0 && args.cycle_s > 10.0,
         "rate, duration and interval must be positive and the cycle over 10 s"
     );
+    anyhow::ensure!(
+        args.realtime_priority <= crate::sched::MAX_REALTIME_PRIORITY,
+        "--realtime-priority is at most {}",
+        crate::sched::MAX_REALTIME_PRIORITY
+    );
+    let harness = crate::sched::Policy::of_config(args.realtime_priority);
+    harness.check().context("--realtime-priority")?;
     let vessels = (args.rate as f64 / HITS_PER_VESSEL_S).ceil() as usize;
     eprintln!(
         "simulating {vessels} vessels for {} s of traffic",
@@ -471,6 +490,7 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         let (sent, stop, target) = (sent.clone(), stop.clone(), daemon.udp);
         let send_log = send_log.clone();
         std::thread::spawn(move || -> Result<()> {
+            crate::sched::enter_or_warn(harness, "bench sender");
             let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
             let mut line = Vec::with_capacity(128);
             let mut round = 0_i64;
@@ -512,7 +532,7 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         })
     };
 
-    let rt = crate::cli::runtime()?;
+    let rt = crate::sched::runtime(harness).context("start the async runtime")?;
     let latencies: Arc<Mutex<Vec<Arrival>>> = Arc::default();
     let client = {
         let latencies = latencies.clone();
@@ -565,12 +585,16 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     );
     println!(
         "{vessels} vessels ({offered_hz:.0} hits/s offered, one hit per UDP datagram) for {} s, \
-         method {}, recording {}; daemon pid {pid}",
+         method {}, recording {}, daemon threads {}; daemon pid {pid}",
         args.duration_s,
         args.method.as_str(),
         args.recording
             .as_ref()
-            .map_or_else(|| "off".to_owned(), |p| p.display().to_string())
+            .map_or_else(|| "off".to_owned(), |p| p.display().to_string()),
+        match args.realtime_priority {
+            0 => "ordinary".to_owned(),
+            n => format!("at real-time priority {n} (the bench's too)"),
+        }
     );
     println!();
     println!("| {} |", Row::HEADER.join(" | "));

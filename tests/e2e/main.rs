@@ -7,6 +7,7 @@ mod access;
 mod bad_input;
 mod dashboard;
 mod hostile;
+mod realtime;
 mod recording;
 mod rest;
 mod shutdown;
