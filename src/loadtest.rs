@@ -886,7 +886,7 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
         latencies_ms.sort_by(f64::total_cmp);
         println!("beamfix bench latency — {} — {}", today(), machine());
         println!(
-            "fleet: {} vessels, method {}, {} engine shard(s), data speed x{speed:.1}",
+            "fleet: {} vessels, method {}, {} engine shard(s), data speed x{speed:.1}; threads {policy}",
             args.fleet.vessels,
             args.fleet.method.as_str(),
             args.fleet.engine_shards()

@@ -24,7 +24,7 @@
 use std::cell::Cell;
 
 /// The highest `server.realtime_priority`: `SCHED_RR` priorities end at 99,
-/// and `bench soak` keeps one above it free.
+/// which is left to whatever on the host must come before the daemon.
 pub const MAX_REALTIME_PRIORITY: u8 = 98;
 
 /// A thread's scheduling policy, as far as beamfix sets it.
@@ -34,16 +34,6 @@ pub enum Policy {
     Normal,
     /// `SCHED_RR` at this priority (1-99).
     RoundRobin(u8),
-}
-
-impl Policy {
-    /// The priority as `chrt` prints it (0 for [`Policy::Normal`]).
-    pub fn priority(self) -> u8 {
-        match self {
-            Policy::Normal => 0,
-            Policy::RoundRobin(p) => p,
-        }
-    }
 }
 
 impl std::fmt::Display for Policy {

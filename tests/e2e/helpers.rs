@@ -39,6 +39,17 @@ pub fn next_seq() -> u64 {
     NEXT_SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
+/// A child process killed (SIGKILL) when dropped, so a failing test leaves none
+/// behind.
+pub struct KillOnDrop(pub std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 pub struct TestApp {
     pub addrs: Addrs,
     pub metrics: Metrics,

@@ -7,22 +7,11 @@ use std::time::{Duration, Instant};
 
 use beamfix::sched::Policy;
 
-use crate::helpers::DEADLINE;
+use crate::helpers::{KillOnDrop, DEADLINE};
 
 /// The priority the test asks for: low, so that it never competes with
 /// anything that matters on the machine.
 const PRIORITY: u8 = 3;
-
-/// A child process killed (SIGKILL) when dropped, so a failing test leaves none
-/// behind.
-struct KillOnDrop(std::process::Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 /// Each thread of `pid`: its name, its policy (0 `SCHED_OTHER`, 2 `SCHED_RR`)
 /// and its real-time priority, from `/proc/PID/task/TID/stat` (fields 40 and

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use beamfix::app::wall_clock_ns;
 use beamfix::config::Config;
 
-use crate::helpers::{metric, rhine, send_paced, spawn_app_with, Via, DEADLINE};
+use crate::helpers::{metric, rhine, send_paced, spawn_app_with, KillOnDrop, Via, DEADLINE};
 
 fn temp_db(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("beamfix-e2e-{}-{name}", std::process::id()));
@@ -57,17 +57,6 @@ async fn a_recorded_daemon_run_replays_to_byte_identical_fixes() {
         .count();
     assert_eq!(fix_lines as f64, fixes);
     assert_eq!(s.identical, s.outputs);
-}
-
-/// A child process killed (SIGKILL) when dropped, so a failing test leaves none
-/// behind.
-struct KillOnDrop(std::process::Child);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 /// The daemon binary on loopback with recording on; returns it and its TCP
