@@ -310,8 +310,8 @@ pub fn runtime() -> Result<tokio::runtime::Runtime> {
 /// `server.realtime_priority`, checked first so that a daemon that may not have
 /// it stops here with the reason.
 pub fn daemon_runtime(config: &Config) -> Result<tokio::runtime::Runtime> {
-    let policy = crate::sched::Policy::of_config(config.server.realtime_priority);
-    policy.check().context("server.realtime_priority")?;
+    let policy = crate::sched::Policy::checked(config.server.realtime_priority)
+        .context("server.realtime_priority")?;
     crate::sched::runtime(policy).context("start the async runtime")
 }
 

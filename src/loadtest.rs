@@ -791,15 +791,13 @@ pub fn latency(args: &LatencyArgs) -> Result<()> {
     }
     let n_hits = hits.len();
     drop(hits);
-    anyhow::ensure!(
-        args.realtime_priority <= crate::sched::MAX_REALTIME_PRIORITY,
-        "--realtime-priority is at most {}",
-        crate::sched::MAX_REALTIME_PRIORITY
-    );
+    // The daemon's engines, the runtime's workers (the daemon's sockets and the
+    // client) and the sender, all under one policy.
+    let policy =
+        crate::sched::Policy::checked(args.realtime_priority).context("--realtime-priority")?;
     let mut config = config;
     config.server.realtime_priority = args.realtime_priority;
-    let rt = crate::cli::daemon_runtime(&config).context("--realtime-priority")?;
-    let policy = crate::sched::Policy::of_config(args.realtime_priority);
+    let rt = crate::sched::runtime(policy).context("start the async runtime")?;
     rt.block_on(async {
         let app = App::bind(loopback(config)).await?;
         let addrs = app.addrs();

@@ -12,8 +12,8 @@
 //!
 //! All of them get the same priority. Workers one above the engines were tried:
 //! each datagram then preempted an engine (13,000-14,000 times a second each at
-//! 20,000 hits/s), no batch formed anywhere, the daemon's CPU doubled and it fell
-//! seconds behind.
+//! 20,000 hits/s), the workers took 470-500 ms of CPU a second each, the two
+//! cores were full and the engines fell seconds behind.
 //!
 //! Real-time threads come before every ordinary process on the machine; the
 //! kernel keeps a share of each second for those (its fair server). A daemon
@@ -54,6 +54,11 @@ pub enum SchedError {
          server.realtime_priority = 0"
     )]
     Refused { priority: u8, reason: String },
+    #[error(
+        "real-time priority {priority} is out of range: 0 (off) or 1-{}",
+        MAX_REALTIME_PRIORITY
+    )]
+    OutOfRange { priority: u8 },
     #[error("real-time thread priorities are supported on Linux only")]
     Unsupported,
 }
@@ -66,6 +71,20 @@ impl Policy {
             0 => Policy::Normal,
             n => Policy::RoundRobin(n),
         }
+    }
+
+    /// The policy `server.realtime_priority` or a bench's `--realtime-priority`
+    /// asks for, refused when out of range or not permitted here
+    /// ([`Policy::check`]).
+    pub fn checked(realtime_priority: u8) -> Result<Self, SchedError> {
+        if realtime_priority > MAX_REALTIME_PRIORITY {
+            return Err(SchedError::OutOfRange {
+                priority: realtime_priority,
+            });
+        }
+        let policy = Self::of_config(realtime_priority);
+        policy.check()?;
+        Ok(policy)
     }
 
     /// Tries the policy on a thread of its own, so that a daemon that may not
@@ -182,6 +201,11 @@ mod tests {
         assert_eq!(Policy::of_config(0), Policy::Normal);
         assert_eq!(Policy::of_config(10), Policy::RoundRobin(10));
         assert!(Policy::Normal.check().is_ok());
+        assert_eq!(Policy::checked(0).expect("off"), Policy::Normal);
+        assert!(matches!(
+            Policy::checked(99),
+            Err(SchedError::OutOfRange { priority: 99 })
+        ));
         let _ = Policy::RoundRobin(3).check();
         assert_eq!(current_thread(), Policy::Normal);
     }

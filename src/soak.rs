@@ -450,13 +450,8 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
         args.rate > 0 && args.duration_s > 0.0 && args.interval_s > 0.0 && args.cycle_s > 10.0,
         "rate, duration and interval must be positive and the cycle over 10 s"
     );
-    anyhow::ensure!(
-        args.realtime_priority <= crate::sched::MAX_REALTIME_PRIORITY,
-        "--realtime-priority is at most {}",
-        crate::sched::MAX_REALTIME_PRIORITY
-    );
-    let harness = crate::sched::Policy::of_config(args.realtime_priority);
-    harness.check().context("--realtime-priority")?;
+    let harness =
+        crate::sched::Policy::checked(args.realtime_priority).context("--realtime-priority")?;
     let vessels = (args.rate as f64 / HITS_PER_VESSEL_S).ceil() as usize;
     eprintln!(
         "simulating {vessels} vessels for {} s of traffic",
@@ -585,16 +580,13 @@ pub fn soak(args: &SoakArgs) -> Result<()> {
     );
     println!(
         "{vessels} vessels ({offered_hz:.0} hits/s offered, one hit per UDP datagram) for {} s, \
-         method {}, recording {}, daemon threads {}; daemon pid {pid}",
+         method {}, recording {}, daemon threads {} (the bench's too); daemon pid {pid}",
         args.duration_s,
         args.method.as_str(),
         args.recording
             .as_ref()
             .map_or_else(|| "off".to_owned(), |p| p.display().to_string()),
-        match args.realtime_priority {
-            0 => "ordinary".to_owned(),
-            n => format!("at real-time priority {n} (the bench's too)"),
-        }
+        harness
     );
     println!();
     println!("| {} |", Row::HEADER.join(" | "));
