@@ -10,7 +10,7 @@ use std::sync::Arc;
 use nalgebra::Vector2;
 use serde::Deserialize;
 
-use crate::geo::{GeoError, UtmFrame};
+use crate::geo::{GeoError, InverseLattice, UtmFrame};
 use crate::model::{FastMap, SensorIndex};
 use crate::solver::geometry::{chi2_upper_quantile, Chi2Table};
 
@@ -300,6 +300,8 @@ pub struct Network {
     /// Per-sensor 1-sigma timing error, seconds.
     pub timing_sigma_s: Vec<f64>,
     index: FastMap<String, SensorIndex>,
+    /// [`Network::to_geodetic`] within reach of the sensors.
+    inverse: Option<InverseLattice>,
 }
 
 impl Network {
@@ -348,9 +350,18 @@ impl Network {
         local_m + self.origin_m
     }
 
-    /// Geodetic (lat, lon) in degrees of a local plane position.
+    /// Geodetic (lat, lon) in degrees of a local plane position: within reach
+    /// of the sensors interpolated on the network's [`InverseLattice`] (within
+    /// 0.1 um of the exact inverse), elsewhere [`UtmFrame::to_geodetic`].
     pub fn to_geodetic(&self, local_m: Vector2<f64>) -> Result<(f64, f64), GeoError> {
         let utm = self.to_utm(local_m);
+        if let Some(lat_lon) = self
+            .inverse
+            .as_ref()
+            .and_then(|l| l.to_geodetic(utm.x, utm.y))
+        {
+            return Ok(lat_lon);
+        }
         self.frame.to_geodetic(utm.x, utm.y)
     }
 
@@ -413,6 +424,8 @@ impl Network {
         // Round the origin to whole metres so that local coordinates are exact
         // offsets a person can check by hand.
         let origin_m = origin_m.map(f64::round);
+        let utm_pairs: Vec<(f64, f64)> = utm.iter().map(|p| (p.x, p.y)).collect();
+        let inverse = InverseLattice::around(&frame, &utm_pairs);
         Ok(Self {
             name: name.to_owned(),
             frame,
@@ -422,6 +435,7 @@ impl Network {
             positions_m: utm.iter().map(|p| p - origin_m).collect(),
             timing_sigma_s,
             index,
+            inverse,
         })
     }
 }
@@ -1360,6 +1374,42 @@ mod tests {
                 assert_eq!(net.index_of(other), None, "{n} {other:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_networks_geodetic_positions_are_the_exact_inverse_to_a_tenth_of_a_micrometre_near_and_exactly_far(
+    ) {
+        let sensors: Vec<RawSensor> = [(49.20, 8.38), (49.21, 8.39), (49.22, 8.37)]
+            .iter()
+            .enumerate()
+            .map(|(i, &(lat, lon))| RawSensor {
+                id: format!("R{i}"),
+                lat,
+                lon,
+                timing_sigma_s: None,
+            })
+            .collect();
+        let net = Network::new("t", &sensors, 1e-6, None).expect("valid network");
+        let exact = |p: Vector2<f64>| {
+            let utm = net.to_utm(p);
+            net.frame.to_geodetic(utm.x, utm.y)
+        };
+        for (x, y) in [
+            (0.0, 0.0),
+            (123.4, -567.8),
+            (-4_321.0, 2_109.9),
+            (8_000.5, 7_999.5),
+        ] {
+            let p = Vector2::new(x, y);
+            let ((lat, lon), (lat_x, lon_x)) = (net.to_geodetic(p).unwrap(), exact(p).unwrap());
+            let apart_m = ((lat - lat_x) * 111_132.0).hypot((lon - lon_x) * 72_800.0);
+            assert!(apart_m < 1e-7, "{x}, {y}: {apart_m:e} m");
+        }
+        // Far beyond the sensors, and out of the domain, the exact inverse answers.
+        for p in [Vector2::new(60_000.0, 0.0), Vector2::new(0.0, -90_000.0)] {
+            assert_eq!(net.to_geodetic(p), exact(p));
+        }
+        assert!(net.to_geodetic(Vector2::new(0.0, 9e6)).is_err());
     }
 
     #[test]

@@ -41,6 +41,8 @@
 //! band rules (including the Norway and Svalbard exceptions) are written
 //! here, because proj4rs only projects for a given zone.
 
+use std::sync::{Arc, OnceLock};
+
 use proj4rs::proj::Proj;
 use proj4rs::transform::transform;
 
@@ -293,6 +295,159 @@ impl UtmFrame {
     }
 }
 
+/// Spacing of an [`InverseLattice`]'s nodes, metres. Interpolating between
+/// nodes this far apart is within 0.1 um of the exact inverse (tested: 0.054
+/// um at worst, at 250 m 0.43 um; the error grows as the cube of the spacing).
+const LATTICE_SPACING_M: f64 = 125.0;
+/// How far an [`InverseLattice`] reaches beyond the points it is built
+/// around, metres: past the farthest sensor, beyond a shore radar's range.
+const LATTICE_MARGIN_M: f64 = 10_000.0;
+/// Most nodes an [`InverseLattice`] may have (8 MiB, a square of 64 km
+/// side, filled only where fixes fall); a network spread wider gets none and
+/// is converted exactly.
+const LATTICE_MAX_NODES: usize = 1 << 18;
+
+/// An [`InverseLattice`] node: its exact (lat, lon) in degrees once needed,
+/// `None` where the exact inverse fails.
+type Node = OnceLock<Option<(f64, f64)>>;
+
+/// [`UtmFrame::to_geodetic`] near a network at a fraction of its cost: the
+/// exact inverse at the nodes of a square lattice (computed on first use),
+/// and between them the biquadratic interpolation of the 3 x 3 nodes around
+/// the nearest one, within 0.1 um of the exact inverse (tested).
+///
+/// The exact inverse (proj4rs' Krüger series, with its sines, hyperbolic
+/// functions and arctangents) was 8 % of `locate`'s time, once per fix
+/// (docs/performance.md, seventeenth session). Fixes fall within a few
+/// kilometres of the sensors, so the lattice covers their bounding box and a
+/// margin; beyond it, and wherever a node is outside the frame's domain,
+/// [`InverseLattice::to_geodetic`] gives `None` and the caller converts exactly.
+#[derive(Clone)]
+pub struct InverseLattice {
+    frame: UtmFrame,
+    /// UTM (easting, northing) of node (0, 0), metres.
+    first_m: (f64, f64),
+    cols: usize,
+    rows: usize,
+    /// Node (col, row) at `row * cols + col`, shared by the clones (a node is
+    /// the same for all of them).
+    nodes: Arc<[Node]>,
+}
+
+impl std::fmt::Debug for InverseLattice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("InverseLattice")
+            .field("zone", &self.frame.zone())
+            .field("first_m", &self.first_m)
+            .field("cols", &self.cols)
+            .field("rows", &self.rows)
+            .field("spacing_m", &LATTICE_SPACING_M)
+            .finish_non_exhaustive()
+    }
+}
+
+impl InverseLattice {
+    /// A lattice over the bounding box of `points_m` (UTM easting, northing,
+    /// metres) and [`LATTICE_MARGIN_M`] around it; `None` for no points, a
+    /// non-finite one, or a box that would need more than
+    /// [`LATTICE_MAX_NODES`] nodes.
+    #[must_use]
+    pub fn around(frame: &UtmFrame, points_m: &[(f64, f64)]) -> Option<Self> {
+        let mut lo = (f64::INFINITY, f64::INFINITY);
+        let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for &(e, n) in points_m {
+            if !(e.is_finite() && n.is_finite()) {
+                return None;
+            }
+            lo = (lo.0.min(e), lo.1.min(n));
+            hi = (hi.0.max(e), hi.1.max(n));
+        }
+        if points_m.is_empty() {
+            return None;
+        }
+        let first_m = (lo.0 - LATTICE_MARGIN_M, lo.1 - LATTICE_MARGIN_M);
+        let count = |from: f64, to: f64| ((to - from) / LATTICE_SPACING_M).ceil() as usize + 1;
+        let cols = count(first_m.0, hi.0 + LATTICE_MARGIN_M);
+        let rows = count(first_m.1, hi.1 + LATTICE_MARGIN_M);
+        if cols.checked_mul(rows).is_none_or(|n| n > LATTICE_MAX_NODES) {
+            return None;
+        }
+        Some(Self {
+            frame: frame.clone(),
+            first_m,
+            cols,
+            rows,
+            nodes: (0..cols * rows)
+                .map(|_| std::sync::OnceLock::new())
+                .collect(),
+        })
+    }
+
+    /// (lat_deg, lon_deg) of UTM `(easting_m, northing_m)`, or `None` when the
+    /// point is not inside the lattice, a node it needs is outside the
+    /// frame's domain, or the result is at the domain's edge (where only the
+    /// exact inverse can say which side it is on).
+    #[must_use]
+    pub fn to_geodetic(&self, easting_m: f64, northing_m: f64) -> Option<(f64, f64)> {
+        let x = (easting_m - self.first_m.0) / LATTICE_SPACING_M;
+        let y = (northing_m - self.first_m.1) / LATTICE_SPACING_M;
+        let (cx, cy) = (x.round(), y.round());
+        // The nearest node and its eight neighbours must all be nodes (this
+        // also turns away NaN).
+        let inside = |c: f64, n: usize| c >= 1.0 && c <= (n - 2) as f64;
+        if !(inside(cx, self.cols) && inside(cy, self.rows)) {
+            return None;
+        }
+        let (col, row) = (cx as usize, cy as usize);
+        // Lagrange weights of the nodes at -1, 0 and +1 for an offset in
+        // [-1/2, 1/2].
+        let weights = |f: f64| [0.5 * f * (f - 1.0), 1.0 - f * f, 0.5 * f * (f + 1.0)];
+        let (wx, wy) = (weights(x - cx), weights(y - cy));
+        // Summed as offsets from the nearest node, so that the weights' own
+        // rounding (their sum is 1 only to rounding) touches only the offsets.
+        let (lat0, lon0) = self.node(col, row)?;
+        let (mut dlat, mut dlon) = (0.0, 0.0);
+        for (j, wy) in wy.iter().enumerate() {
+            for (i, wx) in wx.iter().enumerate() {
+                let (lat, lon) = self.node(col + i - 1, row + j - 1)?;
+                let w = wx * wy;
+                dlat += w * (lat - lat0);
+                // Across the antimeridian, the neighbour's longitude is 360
+                // degrees away from the nearest node's.
+                dlon += w * wrap_deg(lon - lon0);
+            }
+        }
+        let (lat, lon) = (lat0 + dlat, wrap_deg(lon0 + dlon));
+        let margin_deg = 1e-3;
+        let clear_of_edges = (MIN_LAT_DEG + margin_deg..=MAX_LAT_DEG - margin_deg).contains(&lat)
+            && wrap_deg(lon - self.frame.central_meridian_deg()).abs()
+                <= MAX_LON_OFFSET_DEG - margin_deg;
+        clear_of_edges.then_some((lat, lon))
+    }
+
+    /// The exact (lat, lon) of node (`col`, `row`), converted on first use.
+    fn node(&self, col: usize, row: usize) -> Option<(f64, f64)> {
+        *self.nodes[row * self.cols + col].get_or_init(|| {
+            let e = self.first_m.0 + col as f64 * LATTICE_SPACING_M;
+            let n = self.first_m.1 + row as f64 * LATTICE_SPACING_M;
+            self.frame.to_geodetic(e, n).ok()
+        })
+    }
+}
+
+/// `x` (degrees, within 540 of zero) moved by whole turns into [-180, 180]
+/// (without `rem_euclid`'s library call, which cost the lattice more than its
+/// interpolation).
+fn wrap_deg(x: f64) -> f64 {
+    if x > 180.0 {
+        x - 360.0
+    } else if x < -180.0 {
+        x + 360.0
+    } else {
+        x
+    }
+}
+
 /// Finite, latitude in [-80, 84], longitude in [-180, 180].
 fn check_geodetic(lat_deg: f64, lon_deg: f64) -> Result<(), GeoError> {
     if !(lat_deg.is_finite() && lon_deg.is_finite()) {
@@ -495,6 +650,95 @@ mod tests {
 
     fn frame(number: u8, north: bool) -> UtmFrame {
         UtmFrame::new(UtmZone { number, north })
+    }
+
+    /// Metres between two geodetic points a few micrometres apart.
+    fn metres_apart((lat_a, lon_a): (f64, f64), (lat_b, lon_b): (f64, f64)) -> f64 {
+        let north = (lat_a - lat_b) * 111_132.0;
+        let east = (lon_a - lon_b) * 111_320.0 * lat_a.to_radians().cos();
+        north.hypot(east)
+    }
+
+    #[test]
+    fn the_inverse_lattice_is_within_a_tenth_of_a_micrometre_of_the_exact_inverse() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let mut worst = 0.0_f64;
+        // Networks near the equator, at mid and high latitudes, south, and
+        // off the central meridian by up to 5 degrees.
+        for &(lat, lon) in &[
+            (49.22, 8.39),
+            (47.6, 10.7),
+            (0.5, 9.0),
+            (70.0, 25.0),
+            (-45.0, 170.0),
+            (60.0, 14.0),
+        ] {
+            let f = UtmFrame::for_points(&[(lat, lon)]).unwrap();
+            let sensor = f.to_plane(lat, lon).unwrap();
+            let lattice = InverseLattice::around(&f, &[sensor]).unwrap();
+            for _ in 0..20_000 {
+                let reach = LATTICE_MARGIN_M - 2.0 * LATTICE_SPACING_M;
+                let e = sensor.0 + rng.random_range(-reach..reach);
+                let n = sensor.1 + rng.random_range(-reach..reach);
+                let got = lattice.to_geodetic(e, n).expect("inside the lattice");
+                worst = worst.max(metres_apart(got, f.to_geodetic(e, n).unwrap()));
+            }
+            // On a node, the exact value itself.
+            let node = (
+                lattice.first_m.0 + 40.0 * LATTICE_SPACING_M,
+                lattice.first_m.1 + 40.0 * LATTICE_SPACING_M,
+            );
+            assert_eq!(
+                lattice.to_geodetic(node.0, node.1),
+                f.to_geodetic(node.0, node.1).ok()
+            );
+        }
+        assert!(worst < 1e-7, "worst {worst:e} m");
+    }
+
+    #[test]
+    fn beyond_the_inverse_lattice_and_for_bad_input_it_gives_way_to_the_exact_inverse() {
+        let f = UtmFrame::for_points(&[(49.22, 8.39)]).unwrap();
+        let sensor = f.to_plane(49.22, 8.39).unwrap();
+        let lattice = InverseLattice::around(&f, &[sensor]).unwrap();
+        let far = LATTICE_MARGIN_M + 2.0 * LATTICE_SPACING_M;
+        for (e, n) in [
+            (sensor.0 + far, sensor.1),
+            (sensor.0 - far, sensor.1),
+            (sensor.0, sensor.1 + far),
+            (sensor.0, sensor.1 - far),
+            (f64::NAN, sensor.1),
+            (sensor.0, f64::INFINITY),
+        ] {
+            assert_eq!(lattice.to_geodetic(e, n), None, "{e}, {n}");
+        }
+        assert!(InverseLattice::around(&f, &[]).is_none());
+        assert!(InverseLattice::around(&f, &[(f64::NAN, 0.0)]).is_none());
+        // A spread that would need too many nodes gets no lattice.
+        let wide = [
+            (sensor.0 - 100_000.0, sensor.1),
+            (sensor.0 + 100_000.0, sensor.1 + 200_000.0),
+        ];
+        assert!(InverseLattice::around(&f, &wide).is_none());
+    }
+
+    #[test]
+    fn near_the_domains_edge_the_inverse_lattice_leaves_the_answer_to_the_exact_inverse() {
+        // A network at 83.99 N: nodes beyond 84 N fail, and points whose
+        // neighbourhood holds one, or that are within the edge's margin, are
+        // converted exactly (which refuses those past the edge).
+        let f = UtmFrame::for_points(&[(83.99, 10.0)]).unwrap();
+        let sensor = f.to_plane(83.99, 10.0).unwrap();
+        let lattice = InverseLattice::around(&f, &[sensor]).unwrap();
+        for dn in [0.0, 1_000.0, 1_110.0, 5_000.0] {
+            let (e, n) = (sensor.0, sensor.1 + dn);
+            if let Some((lat, _)) = lattice.to_geodetic(e, n) {
+                assert!(lat < MAX_LAT_DEG - 1e-3, "{dn}: {lat}");
+                assert!(f.to_geodetic(e, n).is_ok());
+            }
+        }
+        assert!(lattice.to_geodetic(sensor.0, sensor.1 + 5_000.0).is_none());
     }
 
     #[test]

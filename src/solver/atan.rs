@@ -12,6 +12,8 @@
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, FRAC_PI_8, PI};
 
+use wide::{f64x4, CmpEq, CmpGt, CmpLe, CmpLt};
+
 /// tan(pi/16): below it the ratio needs no shift.
 const TAN_PI_16: f64 = 0.198_912_367_379_658;
 /// tan(3 pi/16): below it the shift is by pi/8, above it by pi/4.
@@ -21,41 +23,44 @@ const TAN_PI_8: f64 = 0.414_213_562_373_095_03;
 
 /// `atan2(y, x)` in (-pi, pi]: the angle of the point `(x, y)` from the positive
 /// x axis. Returns 0 at the origin (as libm does for `+0, +0`); NaN in, NaN out.
+/// Lane 0 of [`atan2_lanes`], so that the one implementation is the one tested.
 #[must_use]
 #[inline]
 pub fn atan2(y: f64, x: f64) -> f64 {
+    atan2_lanes(f64x4::splat(y), f64x4::splat(x)).to_array()[0]
+}
+
+/// [`atan2`] of four points at once, one vector lane each: the octant's and the
+/// shift's choices are selects, not branches, so that the solver's passes run
+/// four hits side by side (docs/performance.md, seventeenth session). Each lane
+/// is the same operations in the same order as one point alone.
+#[must_use]
+#[inline(always)]
+pub fn atan2_lanes(y: f64x4, x: f64x4) -> f64x4 {
+    let zero = f64x4::ZERO;
     let (ax, ay) = (x.abs(), y.abs());
-    let swap = ay > ax;
-    let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
-    if den == 0.0 {
-        return 0.0;
-    }
+    let swap = ay.cmp_gt(ax);
+    let num = swap.blend(ax, ay);
+    let den = swap.blend(ay, ax);
     // Shift the ratio num/den (in [0, 1]) next to zero.
-    let (c, base) = if num <= TAN_PI_16 * den {
-        (0.0, 0.0)
-    } else if num <= TAN_3PI_16 * den {
-        (TAN_PI_8, FRAC_PI_8)
-    } else {
-        (1.0, FRAC_PI_4)
-    };
+    let low = num.cmp_le(f64x4::splat(TAN_PI_16) * den);
+    let mid = num.cmp_le(f64x4::splat(TAN_3PI_16) * den);
+    let c = low.blend(zero, mid.blend(f64x4::splat(TAN_PI_8), f64x4::ONE));
+    let base = low.blend(
+        zero,
+        mid.blend(f64x4::splat(FRAC_PI_8), f64x4::splat(FRAC_PI_4)),
+    );
     let t = (num - c * den) / (den + c * num);
     let mut a = base + atan_small(t);
-    if swap {
-        a = FRAC_PI_2 - a;
-    }
-    if x < 0.0 {
-        a = PI - a;
-    }
-    if y < 0.0 {
-        -a
-    } else {
-        a
-    }
+    a = swap.blend(f64x4::splat(FRAC_PI_2) - a, a);
+    a = x.cmp_lt(zero).blend(f64x4::splat(PI) - a, a);
+    a = y.cmp_lt(zero).blend(-a, a);
+    den.cmp_eq(zero).blend(zero, a)
 }
 
 /// `atan t` for `|t| <= tan(pi/16)`: the Taylor series to `t^19`.
-#[inline]
-fn atan_small(t: f64) -> f64 {
+#[inline(always)]
+fn atan_small(t: f64x4) -> f64x4 {
     const C: [f64; 10] = [
         1.0,
         -1.0 / 3.0,
@@ -69,9 +74,9 @@ fn atan_small(t: f64) -> f64 {
         -1.0 / 19.0,
     ];
     let t2 = t * t;
-    let mut p = C[9];
+    let mut p = f64x4::splat(C[9]);
     for c in C[..9].iter().rev() {
-        p = p * t2 + c;
+        p = p * t2 + f64x4::splat(*c);
     }
     t * p
 }
@@ -95,6 +100,35 @@ mod tests {
             worst = worst.max((atan2(y, x) - libm::atan2(y, x)).abs());
         }
         assert!(worst < 1e-15, "worst {worst:e}");
+    }
+
+    #[test]
+    fn four_points_at_once_are_each_point_alone_to_the_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        for _ in 0..20_000 {
+            let y: [f64; 4] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+            let x: [f64; 4] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+            let got = atan2_lanes(f64x4::new(y), f64x4::new(x)).to_array();
+            for l in 0..4 {
+                assert_eq!(
+                    got[l].to_bits(),
+                    atan2(y[l], x[l]).to_bits(),
+                    "{} {}",
+                    y[l],
+                    x[l]
+                );
+            }
+        }
+        // Lanes of every kind side by side: the origin, NaN, an axis, a point.
+        let got = atan2_lanes(
+            f64x4::new([0.0, f64::NAN, 1.0, -0.5]),
+            f64x4::new([0.0, 1.0, 0.0, -2.0]),
+        );
+        let got = got.to_array();
+        assert_eq!(got[0], 0.0);
+        assert!(got[1].is_nan());
+        assert_eq!(got[2], atan2(1.0, 0.0));
+        assert_eq!(got[3], atan2(-0.5, -2.0));
     }
 
     #[test]

@@ -17,6 +17,7 @@
 use std::f64::consts::TAU;
 
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
+use wide::f64x4;
 
 use super::geometry::bearing;
 use super::spd::ActiveCholesky;
@@ -149,50 +150,113 @@ const INV_TAU: f64 = 1.0 / TAU;
 /// Seconds a radar pulse takes per metre.
 const INV_SPEED_OF_LIGHT_S_PER_M: f64 = 1.0 / SPEED_OF_LIGHT_MPS;
 
-/// Residual (seconds) and gradient of the predicted hit time for one observation.
-///
-/// The vessel is at `q(t) = p + v t + r J v t^2 / 2` (`J` turns a vector a quarter
-/// turn clockwise, `r` is the rate of turn, clockwise positive); the hit is logged
-/// one propagation delay after the beam points at the sensor.
-///
-/// Always inlined: compiled as a call, its results went back through memory
-/// and its terms of `theta` were recomputed for every hit (inlined, `locate`
-/// took 5.8 % fewer instructions; docs/performance.md, fifteenth session).
-#[inline(always)]
+/// Residual (seconds) and gradient of the predicted hit time for one
+/// observation: lane 0 of [`Quad::at`] (the slow paths, one hit at a time).
+#[inline]
 fn residual_and_gradient(o: &Observation, theta: &ParamVec) -> (f64, [f64; NP]) {
-    let t = o.t_s;
-    let (p, tn, r) = (theta[IP], theta[ITN], theta[IR]);
-    let (vx, vy) = (theta[IVX], theta[IVY]);
-    let half_t2 = 0.5 * t * t;
-    let qx = theta[IX] + vx * t + r * vy * half_t2;
-    let qy = theta[IY] + vy * t - r * vx * half_t2;
-    let dx = o.pos_m.x - qx;
-    let dy = o.pos_m.y - qy;
-    // A vessel on top of a sensor sees no bearing; keep the gradient finite.
-    let rho2 = (dx * dx + dy * dy).max(1e-6);
-    // A quarter of the solver's time went to libm's atan2; this one is as
-    // accurate to 1e-15 rad at less than half the cost. Divisions by constants
-    // are multiplications by their reciprocals: three divisions are left (the
-    // arctangent's, the period's reciprocal and the gradient's), of five.
-    let u = super::atan::atan2(dx, dy) * INV_TAU;
-    let delay = rho2.sqrt() * INV_SPEED_OF_LIGHT_S_PER_M;
-    let pred0 = tn + p * u + delay;
-    let k = round_fast((t - pred0) * (1.0 / p));
-    let resid = t - (pred0 + k * p);
-    let c = p * INV_TAU / rho2;
-    let (gx, gy) = (-c * dy, c * dx);
-    (
-        resid,
-        [
+    let q = Quad::at(&[o; LANES], theta);
+    (q.r[0], std::array::from_fn(|a| q.g[a][0]))
+}
+
+/// Four hits' residuals (seconds), weights (1/s^2) and gradients of the
+/// predicted hit time, one vector lane each.
+///
+/// The passes over a window's hits were bound by the latency of one hit's
+/// chain (the arctangent's division and series, the square root, the wrap)
+/// and by the arctangent's octant branches, which a window's bearings make
+/// unpredictable; four hits side by side fill the vector units instead (docs/
+/// performance.md, seventeenth session). Each lane is the same operations in
+/// the same order as one hit alone, so the results are the same to the bit.
+struct Quad {
+    r: Lanes,
+    w: Lanes,
+    g: [Lanes; NP],
+}
+
+impl Quad {
+    /// The model at `theta` for the four hits `obs`.
+    ///
+    /// The vessel is at `q(t) = p + v t + r J v t^2 / 2` (`J` turns a vector a
+    /// quarter turn clockwise, `r` is the rate of turn, clockwise positive); the
+    /// hit is logged one propagation delay after the beam points at the sensor.
+    ///
+    /// Always inlined: compiled as a call, its results went back through memory
+    /// and its terms of `theta` were recomputed for every hit (docs/
+    /// performance.md, fifteenth session).
+    #[inline(always)]
+    fn at(obs: &[&Observation; LANES], theta: &ParamVec) -> Self {
+        let lane = |f: fn(&Observation) -> f64| f64x4::new(std::array::from_fn(|l| f(obs[l])));
+        let s = f64x4::splat;
+        let t = lane(|o| o.t_s);
+        let (sx, sy) = (lane(|o| o.pos_m.x), lane(|o| o.pos_m.y));
+        let sigma = lane(|o| o.sigma_s);
+        let (p, tn, r) = (s(theta[IP]), s(theta[ITN]), s(theta[IR]));
+        let (vx, vy) = (s(theta[IVX]), s(theta[IVY]));
+        let half_t2 = s(0.5) * t * t;
+        let qx = s(theta[IX]) + vx * t + r * vy * half_t2;
+        let qy = s(theta[IY]) + vy * t - r * vx * half_t2;
+        let dx = sx - qx;
+        let dy = sy - qy;
+        // A vessel on top of a sensor sees no bearing; keep the gradient finite.
+        let rho2 = (dx * dx + dy * dy).max(s(1e-6));
+        // A quarter of the solver's time went to libm's atan2; this one is as
+        // accurate to 1e-15 rad at less than half the cost. Divisions by constants
+        // are multiplications by their reciprocals: three divisions are left (the
+        // arctangent's, the period's reciprocal and the gradient's), of five.
+        let u = super::atan::atan2_lanes(dx, dy) * s(INV_TAU);
+        let delay = rho2.sqrt() * s(INV_SPEED_OF_LIGHT_S_PER_M);
+        let pred0 = tn + p * u + delay;
+        let k = round_lanes((t - pred0) * s(1.0 / theta[IP]));
+        let resid = t - (pred0 + k * p);
+        let c = p * s(INV_TAU) / rho2;
+        let (gx, gy) = (-c * dy, c * dx);
+        let g = [
             gx,
             gy,
             gx * t - gy * r * half_t2,
             gx * r * half_t2 + gy * t,
-            1.0,
+            f64x4::ONE,
             u + k,
             (gx * vy - gy * vx) * half_t2,
-        ],
-    )
+        ];
+        Self {
+            r: resid.to_array(),
+            w: (f64x4::ONE / (sigma * sigma)).to_array(),
+            g: g.map(f64x4::to_array),
+        }
+    }
+
+    /// Calls `f` with the quads of `obs` less `excluded`, in order, and how many
+    /// of each quad's lanes are hits (the last quad's others repeat its last hit).
+    #[inline(always)]
+    fn each(
+        obs: &[Observation],
+        excluded: &[usize],
+        theta: &ParamVec,
+        mut f: impl FnMut(&Self, usize),
+    ) {
+        let mut kept = obs
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| excluded.is_empty() || !excluded.contains(i))
+            .map(|(_, o)| o);
+        while let Some(first) = kept.next() {
+            let mut lanes = [first; LANES];
+            let mut filled = 1;
+            while filled < LANES {
+                let Some(o) = kept.next() else { break };
+                lanes[filled] = o;
+                filled += 1;
+            }
+            for l in filled..LANES {
+                lanes[l] = lanes[filled - 1];
+            }
+            f(&Self::at(&lanes, theta), filled);
+            if filled < LANES {
+                break;
+            }
+        }
+    }
 }
 
 /// Rounds to the nearest integer, ties to even. With SSE4.1 (in the x86-64-v3
@@ -221,6 +285,16 @@ fn round_portable(x: f64) -> f64 {
         (x + shift) - shift
     } else {
         x
+    }
+}
+
+/// [`round_fast`] lane by lane: with AVX (the x86-64-v3 build) one `vroundpd`.
+#[inline(always)]
+fn round_lanes(x: f64x4) -> f64x4 {
+    if cfg!(any(target_feature = "sse4.1", target_arch = "aarch64")) {
+        x.round()
+    } else {
+        f64x4::new(x.to_array().map(round_portable))
     }
 }
 
@@ -270,13 +344,7 @@ fn evaluate_with(
     out: &mut Normal,
 ) {
     let mut acc = Accumulator::new(active);
-    for (i, o) in obs.iter().enumerate() {
-        if !excluded.is_empty() && excluded.contains(&i) {
-            continue;
-        }
-        let (r, g) = residual_and_gradient(o, theta);
-        acc.add(r, &g, 1.0 / (o.sigma_s * o.sigma_s));
-    }
+    Quad::each(obs, excluded, theta, |q, filled| acc.add_quad(q, filled));
     acc.finish(theta, model, out);
 }
 
@@ -336,6 +404,24 @@ impl Accumulator {
         self.pending += 1;
         if self.pending == LANES {
             self.sum_block();
+        }
+    }
+
+    /// Adds the first `filled` hits of `q`: a whole quad into an empty block
+    /// as it is, otherwise hit by hit.
+    #[inline(always)]
+    fn add_quad(&mut self, q: &Quad, filled: usize) {
+        if filled == LANES && self.pending == 0 {
+            self.block_r = q.r;
+            self.block_w = q.w;
+            for ((lanes, g), mask) in self.block_g.iter_mut().zip(&q.g).zip(&self.mask) {
+                *lanes = g.map(|g| g * mask);
+            }
+            self.sum_block();
+        } else {
+            for l in 0..filled {
+                self.add(q.r[l], &std::array::from_fn(|a| q.g[a][l]), q.w[l]);
+            }
         }
     }
 
@@ -474,14 +560,13 @@ impl PhasedPass {
         let mut th = *theta;
         th[ITN] = 0.0;
         let p = th[IP];
-        hits.extend(obs.iter().map(|o| {
-            let (r0, g) = residual_and_gradient(o, &th);
-            PassHit {
-                r0,
-                w: 1.0 / (o.sigma_s * o.sigma_s),
-                g,
-            }
-        }));
+        Quad::each(obs, &[], &th, |q, filled| {
+            hits.extend((0..filled).map(|l| PassHit {
+                r0: q.r[l],
+                w: q.w[l],
+                g: std::array::from_fn(|a| q.g[a][l]),
+            }));
+        });
         let (tn, cost) = best_phase(hits.iter().map(|h| (h.r0, h.w)), p);
         th[ITN] = tn;
         Self {
@@ -514,15 +599,10 @@ impl PhasedPass {
 fn phase_and_cost(obs: &[Observation], theta: &ParamVec) -> (f64, f64) {
     let mut th = *theta;
     th[ITN] = 0.0;
-    let hits: Vec<(f64, f64)> = obs
-        .iter()
-        .map(|o| {
-            (
-                residual_and_gradient(o, &th).0,
-                1.0 / (o.sigma_s * o.sigma_s),
-            )
-        })
-        .collect();
+    let mut hits: Vec<(f64, f64)> = Vec::with_capacity(obs.len());
+    Quad::each(obs, &[], &th, |q, filled| {
+        hits.extend((0..filled).map(|l| (q.r[l], q.w[l])));
+    });
     best_phase(hits.iter().copied(), th[IP])
 }
 
@@ -1758,20 +1838,26 @@ mod tests {
         n
     }
 
-    #[test]
-    fn the_normal_equations_summed_in_lanes_are_those_summed_hit_by_hit() {
+    /// Three rotations of four sensors with unequal sigmas, and parameters off
+    /// the solution, moving and turning, so that every residual and gradient
+    /// entry is non-zero.
+    fn hits_and_parameters_off_the_solution() -> (Vec<Observation>, ParamVec) {
         let sensors: Vec<Vector2<f64>> =
             [(0.0, 0.0), (900.0, 40.0), (420.0, 1300.0), (-300.0, 700.0)]
                 .iter()
                 .map(|&(x, y)| Vector2::new(x, y))
                 .collect();
         let sigmas = [1e-4, 2e-4, 1e-4, 5e-5];
-        let all = synthetic_observations(&sensors, &sigmas, Vector2::new(350.0, 520.0), 2.4, 3);
-        // Off the solution, moving and turning, so that every residual and
-        // gradient entry is non-zero.
+        let obs = synthetic_observations(&sensors, &sigmas, Vector2::new(350.0, 520.0), 2.4, 3);
         let mut theta = start_theta(Vector2::new(340.0, 530.0), Vector2::new(1.5, -2.0), 2.41);
         theta[ITN] = 0.003;
         theta[IR] = 0.01;
+        (obs, theta)
+    }
+
+    #[test]
+    fn the_normal_equations_summed_in_lanes_are_those_summed_hit_by_hit() {
+        let (all, theta) = hits_and_parameters_off_the_solution();
         let turning = Model {
             motion: FitMotion::ConstantTurn,
             period_known: false,
@@ -1801,6 +1887,22 @@ mod tests {
                     for (g, w) in got.rhs.iter().zip(want.rhs.iter()) {
                         assert!(close(*g, *w, scale), "{len} {excluded:?}: {g} vs {w}");
                     }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn each_lane_of_a_quad_is_its_hit_alone_to_the_bit() {
+        let (obs, theta) = hits_and_parameters_off_the_solution();
+        for four in obs.windows(LANES) {
+            let q = Quad::at(&std::array::from_fn(|l| &four[l]), &theta);
+            for (l, o) in four.iter().enumerate() {
+                let (r, g) = residual_and_gradient(o, &theta);
+                assert_eq!(q.r[l].to_bits(), r.to_bits(), "lane {l}");
+                assert_eq!(q.w[l].to_bits(), (1.0 / (o.sigma_s * o.sigma_s)).to_bits());
+                for (a, g) in g.iter().enumerate() {
+                    assert_eq!(q.g[a][l].to_bits(), g.to_bits(), "lane {l}, parameter {a}");
                 }
             }
         }
