@@ -39,7 +39,10 @@
 //! GeographicLib's published `GeoConvert` example; every point agreed to
 //! 0.1 mm. A conversion costs about 0.3 µs in a release build. The zone and
 //! band rules (including the Norway and Svalbard exceptions) are written
-//! here, because proj4rs only projects for a given zone.
+//! here, because proj4rs only projects for a given zone. A network converts
+//! its fixes back to latitude and longitude through an [`InverseLattice`]:
+//! proj4rs' inverse at the nodes of a lattice around the sensors, and an
+//! interpolation between them within 0.1 µm of it.
 
 use std::sync::{Arc, OnceLock};
 
@@ -296,7 +299,7 @@ impl UtmFrame {
 }
 
 /// Spacing of an [`InverseLattice`]'s nodes, metres. Interpolating between
-/// nodes this far apart is within 0.1 um of the exact inverse (tested: 0.054
+/// nodes this far apart is within 0.1 um of the exact inverse (tested: 0.053
 /// um at worst, at 250 m 0.43 um; the error grows as the cube of the spacing).
 const LATTICE_SPACING_M: f64 = 125.0;
 /// How far an [`InverseLattice`] reaches beyond the points it is built
@@ -665,16 +668,20 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
         let mut worst = 0.0_f64;
         // Networks near the equator, at mid and high latitudes, south, and
-        // off the central meridian by up to 5 degrees.
-        for &(lat, lon) in &[
-            (49.22, 8.39),
-            (47.6, 10.7),
-            (0.5, 9.0),
-            (70.0, 25.0),
-            (-45.0, 170.0),
-            (60.0, 14.0),
+        // one kept in a zone whose central meridian (9 E) is 5 degrees away.
+        for &(lat, lon, zone) in &[
+            (49.22, 8.39, None),
+            (47.6, 10.7, None),
+            (0.5, 9.0, None),
+            (70.0, 25.0, None),
+            (-45.0, 170.0, None),
+            (60.0, 14.0, None),
+            (49.0, 14.0, Some(32)),
         ] {
-            let f = UtmFrame::for_points(&[(lat, lon)]).unwrap();
+            let f = zone.map_or_else(
+                || UtmFrame::for_points(&[(lat, lon)]).unwrap(),
+                |number| frame(number, lat > 0.0),
+            );
             let sensor = f.to_plane(lat, lon).unwrap();
             let lattice = InverseLattice::around(&f, &[sensor]).unwrap();
             for _ in 0..20_000 {
