@@ -26,6 +26,7 @@ use crate::config::Config;
 use crate::engine::{Engine, Snapshot, Step};
 use crate::ingest::{self, HitSender, IngestHit, Transport};
 use crate::metrics::Metrics;
+use crate::model::FastMap;
 use crate::publish::dto::Views;
 use crate::publish::{self, AppState, EventKind, Snapshots, StreamEvent};
 
@@ -503,17 +504,19 @@ pub async fn shutdown_signal() {
 /// engine and added to the shared series after each batch ([`Self::flush`]):
 /// two engines adding to the same atomics for every hit would pass their
 /// cache lines back and forth between the cores. Labelled counters are
-/// resolved once per label, so the hot path does not hash label sets.
+/// resolved once per label, so the hot path does not hash label sets; the
+/// label caches hash with foldhash (`FastMap`), as the other maps of the
+/// per-hit path do (SipHash showed in the engines' profile).
 struct LocalSeries {
     solve_seconds: LocalHistogram,
     hit_to_publish_seconds: LocalHistogram,
     fix_drms_meters: LocalHistogram,
     /// `hits_processed_total` by transport, in `Transport::ALL`'s order.
     processed: [LocalIntCounter; 3],
-    fixes: HashMap<&'static str, LocalIntCounter>,
-    nofixes: HashMap<&'static str, LocalIntCounter>,
-    pending: HashMap<&'static str, LocalIntCounter>,
-    track_updates: HashMap<&'static str, LocalIntCounter>,
+    fixes: FastMap<&'static str, LocalIntCounter>,
+    nofixes: FastMap<&'static str, LocalIntCounter>,
+    pending: FastMap<&'static str, LocalIntCounter>,
+    track_updates: FastMap<&'static str, LocalIntCounter>,
 }
 
 impl LocalSeries {
@@ -523,10 +526,10 @@ impl LocalSeries {
             hit_to_publish_seconds: metrics.hit_to_publish_seconds.local(),
             fix_drms_meters: metrics.fix_drms_meters.local(),
             processed: Transport::ALL.map(|t| metrics.transport(t).processed.local()),
-            fixes: HashMap::new(),
-            nofixes: HashMap::new(),
-            pending: HashMap::new(),
-            track_updates: HashMap::new(),
+            fixes: FastMap::default(),
+            nofixes: FastMap::default(),
+            pending: FastMap::default(),
+            track_updates: FastMap::default(),
         }
     }
 
@@ -552,7 +555,7 @@ impl LocalSeries {
 }
 
 fn cached<'a>(
-    cache: &'a mut HashMap<&'static str, LocalIntCounter>,
+    cache: &'a mut FastMap<&'static str, LocalIntCounter>,
     vec: &prometheus::IntCounterVec,
     label: &'static str,
 ) -> &'a LocalIntCounter {

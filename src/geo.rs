@@ -380,9 +380,7 @@ impl InverseLattice {
             first_m,
             cols,
             rows,
-            nodes: (0..cols * rows)
-                .map(|_| std::sync::OnceLock::new())
-                .collect(),
+            nodes: (0..cols * rows).map(|_| OnceLock::new()).collect(),
         })
     }
 
@@ -397,7 +395,7 @@ impl InverseLattice {
         let (cx, cy) = (x.round(), y.round());
         // The nearest node and its eight neighbours must all be nodes (this
         // also turns away NaN).
-        let inside = |c: f64, n: usize| c >= 1.0 && c <= (n - 2) as f64;
+        let inside = |c: f64, n: usize| c >= 1.0 && c <= n.saturating_sub(2) as f64;
         if !(inside(cx, self.cols) && inside(cy, self.rows)) {
             return None;
         }

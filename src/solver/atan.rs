@@ -1,5 +1,6 @@
-//! A branch-light `atan2` for the least-squares solver's inner loop (and the
-//! orientation of every fix's ellipse), accurate to a few units in the last
+//! A branch-free `atan2`, four points at a time in vector lanes, for the
+//! least-squares solver's inner loop (and, one lane used, the orientation of
+//! every fix's ellipse), accurate to a few units in the last
 //! place (under 1e-15 rad, where the solver needs 1e-12: a bearing error of
 //! 1e-12 rad is a micrometre at a kilometre), at well under half the
 //! instructions of libm's, which handles every input class.
