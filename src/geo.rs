@@ -305,9 +305,10 @@ const LATTICE_SPACING_M: f64 = 125.0;
 /// How far an [`InverseLattice`] reaches beyond the points it is built
 /// around, metres: past the farthest sensor, beyond a shore radar's range.
 const LATTICE_MARGIN_M: f64 = 10_000.0;
-/// Most nodes an [`InverseLattice`] may have (8 MiB, a square of 64 km
-/// side, filled only where fixes fall); a network spread wider gets none and
-/// is converted exactly.
+/// Most nodes an [`InverseLattice`] may have: a square of 64 km side, 8 MiB
+/// (32 bytes a node, allocated when the network is built; 0.9 MiB for the
+/// embedded Rhine network), each node converted only once a fix needs it. A
+/// network spread wider gets no lattice and is converted exactly.
 const LATTICE_MAX_NODES: usize = 1 << 18;
 
 /// An [`InverseLattice`] node: its exact (lat, lon) in degrees once needed,
