@@ -352,7 +352,8 @@ impl Network {
 
     /// Geodetic (lat, lon) in degrees of a local plane position: within reach
     /// of the sensors interpolated on the network's [`InverseLattice`] (within
-    /// 0.1 um of the exact inverse), elsewhere [`UtmFrame::to_geodetic`].
+    /// 0.1 um of the exact inverse up to 70 degrees of latitude, 1 um to the
+    /// domain's edges), elsewhere [`UtmFrame::to_geodetic`].
     pub fn to_geodetic(&self, local_m: Vector2<f64>) -> Result<(f64, f64), GeoError> {
         let utm = self.to_utm(local_m);
         if let Some(lat_lon) = self

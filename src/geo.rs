@@ -42,7 +42,8 @@
 //! here, because proj4rs only projects for a given zone. A network converts
 //! its fixes back to latitude and longitude through an [`InverseLattice`]:
 //! proj4rs' inverse at the nodes of a lattice around the sensors, and an
-//! interpolation between them within 0.1 µm of it.
+//! interpolation between them within 0.1 µm of it up to 70 degrees of
+//! latitude and 1 µm to the edges of the domain.
 
 use std::sync::{Arc, OnceLock};
 
@@ -299,8 +300,10 @@ impl UtmFrame {
 }
 
 /// Spacing of an [`InverseLattice`]'s nodes, metres. Interpolating between
-/// nodes this far apart is within 0.1 um of the exact inverse (tested: 0.053
-/// um at worst, at 250 m 0.43 um; the error grows as the cube of the spacing).
+/// nodes this far apart is within 0.1 um of the exact inverse up to 70 degrees
+/// of latitude (tested: 0.053 um at worst; at 250 m 0.43 um, the error grows
+/// as the cube of the spacing) and within 1 um to the domain's edges, where
+/// longitude changes fastest (0.67 um at worst, at 84 N; 0.21 um at 80 S).
 const LATTICE_SPACING_M: f64 = 125.0;
 /// How far an [`InverseLattice`] reaches beyond the points it is built
 /// around, metres: past the farthest sensor, beyond a shore radar's range.
@@ -318,7 +321,8 @@ type Node = OnceLock<Option<(f64, f64)>>;
 /// [`UtmFrame::to_geodetic`] near a network at a fraction of its cost: the
 /// exact inverse at the nodes of a square lattice (computed on first use),
 /// and between them the biquadratic interpolation of the 3 x 3 nodes around
-/// the nearest one, within 0.1 um of the exact inverse (tested).
+/// the nearest one, within 0.1 um of the exact inverse up to 70 degrees of
+/// latitude and 1 um to the domain's edges (tested).
 ///
 /// The exact inverse (proj4rs' Krüger series, with its sines, hyperbolic
 /// functions and arctangents) was 8 % of `locate`'s time, once per fix
@@ -662,7 +666,8 @@ mod tests {
     }
 
     #[test]
-    fn the_inverse_lattice_is_within_a_tenth_of_a_micrometre_of_the_exact_inverse() {
+    fn up_to_70_degrees_of_latitude_the_inverse_lattice_is_within_a_tenth_of_a_micrometre_of_the_exact_inverse(
+    ) {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
         let mut worst = 0.0_f64;
@@ -704,6 +709,39 @@ mod tests {
     }
 
     #[test]
+    fn at_the_domains_edges_the_inverse_lattice_is_within_a_micrometre_and_answers_only_where_the_exact_inverse_does(
+    ) {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(18);
+        // Networks 0.05 degree inside 84 N and 80 S: part of each lattice is
+        // outside the domain, and the longitudes change fastest with easting.
+        for (lat, lon) in [(83.95, 10.0), (-79.95, 10.0)] {
+            let f = UtmFrame::for_points(&[(lat, lon)]).unwrap();
+            let sensor = f.to_plane(lat, lon).unwrap();
+            let lattice = InverseLattice::around(&f, &[sensor]).unwrap();
+            let (mut worst, mut interpolated, mut exact_only) = (0.0_f64, 0, 0);
+            for _ in 0..20_000 {
+                let reach = LATTICE_MARGIN_M - 2.0 * LATTICE_SPACING_M;
+                let e = sensor.0 + rng.random_range(-reach..reach);
+                let n = sensor.1 + rng.random_range(-reach..reach);
+                match (lattice.to_geodetic(e, n), f.to_geodetic(e, n)) {
+                    (Some(got), Ok(exact)) => {
+                        worst = worst.max(metres_apart(got, exact));
+                        interpolated += 1;
+                    }
+                    (Some(got), Err(err)) => panic!("{e}, {n}: {got:?}, the exact inverse {err}"),
+                    (None, _) => exact_only += 1,
+                }
+            }
+            assert!(worst < 1e-6, "{lat}: worst {worst:e} m");
+            assert!(
+                interpolated > 1_000 && exact_only > 1_000,
+                "{lat}: {interpolated} {exact_only}"
+            );
+        }
+    }
+
+    #[test]
     fn beyond_the_inverse_lattice_and_for_bad_input_it_gives_way_to_the_exact_inverse() {
         let f = UtmFrame::for_points(&[(49.22, 8.39)]).unwrap();
         let sensor = f.to_plane(49.22, 8.39).unwrap();
@@ -734,16 +772,33 @@ mod tests {
         // A network at 83.99 N: nodes beyond 84 N fail, and points whose
         // neighbourhood holds one, or that are within the edge's margin, are
         // converted exactly (which refuses those past the edge).
+        // Scanned northwards 5 m at a time across the edge, on columns 50 m
+        // apart (the lattice's rows are not parallels), the band within the
+        // margin included, where all the nodes a point needs can still be
+        // inside the domain.
         let f = UtmFrame::for_points(&[(83.99, 10.0)]).unwrap();
         let sensor = f.to_plane(83.99, 10.0).unwrap();
         let lattice = InverseLattice::around(&f, &[sensor]).unwrap();
-        for dn in [0.0, 1_000.0, 1_110.0, 5_000.0] {
-            let (e, n) = (sensor.0, sensor.1 + dn);
-            if let Some((lat, _)) = lattice.to_geodetic(e, n) {
-                assert!(lat < MAX_LAT_DEG - 1e-3, "{dn}: {lat}");
-                assert!(f.to_geodetic(e, n).is_ok());
+        let (mut interpolated, mut exact_only) = (0, 0);
+        for (de, dn) in (-20..=20).flat_map(|de| (0..400).map(move |dn| (de, dn))) {
+            let (e, n) = (
+                sensor.0 + 50.0 * f64::from(de),
+                sensor.1 + 5.0 * f64::from(dn),
+            );
+            match lattice.to_geodetic(e, n) {
+                Some(got) => {
+                    assert!(got.0 < MAX_LAT_DEG - 1e-3, "{de} {dn}: {got:?}");
+                    let exact = f.to_geodetic(e, n).expect("inside the domain");
+                    assert!(metres_apart(got, exact) < 1e-6, "{de} {dn}");
+                    interpolated += 1;
+                }
+                None => exact_only += 1,
             }
         }
+        assert!(
+            interpolated > 0 && exact_only > 0,
+            "{interpolated} {exact_only}"
+        );
         assert!(lattice.to_geodetic(sensor.0, sensor.1 + 5_000.0).is_none());
     }
 
