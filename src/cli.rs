@@ -8,10 +8,11 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 
 use crate::config::{Config, Method};
+use crate::model::Hit;
 use crate::pipeline::{Output, Pipeline};
 use crate::records::{FixRecord, HitRecord, NoFixRecord, TruthRecord};
 use crate::sim::Scenario;
-use crate::wire::Decoder;
+use crate::wire::{Decoder, WireError};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -382,6 +383,10 @@ const REPORTED_BAD_LINES: u64 = 100;
 
 /// Bytes of output `locate` gathers before it writes them.
 const OUTPUT_CHUNK_BYTES: usize = 1 << 16;
+/// Lines after which `locate` forgets silent emitters, again and again.
+const EXPIRE_EVERY_LINES: u64 = 4096;
+/// Lines taken through each stage of `locate` together.
+const LOCATE_BATCH_LINES: usize = 64;
 
 /// Runs the pipeline over NDJSON hits; fixes go to `output`, bad lines to stderr.
 pub fn locate_stream(
@@ -408,57 +413,76 @@ pub fn locate_stream(
                 eprintln!("(further bad lines are only counted)");
             }
         };
-    loop {
-        line.clear();
-        if input.read_until(b'\n', &mut line)? == 0 {
-            break;
-        }
-        summary.lines += 1;
-        let n = summary.lines;
-        let text = line.strip_suffix(b"\n").unwrap_or(&line);
-        let text = text.strip_suffix(b"\r").unwrap_or(text);
-        if text.iter().all(u8::is_ascii_whitespace) {
-            continue;
-        }
-        let hit = match decoder.decode_line(text, &pipeline.config().network) {
-            Ok(h) => h,
-            Err(e) => {
-                reject(&mut summary, n, e.reason(), &e);
+    // A batch of lines goes through each stage in turn (decoding, then
+    // grouping and solving, then writing), so that each stage's code stays in
+    // the instruction cache for the whole batch instead of the three evicting
+    // one another at every line (docs/performance.md, eighteenth session).
+    // Lines are reported, and the output written, in input order as before.
+    let mut decoded: Vec<(u64, Result<Hit, WireError>)> = Vec::with_capacity(LOCATE_BATCH_LINES);
+    let mut outputs: Vec<Output> = Vec::with_capacity(LOCATE_BATCH_LINES);
+    let mut at_end = false;
+    while !at_end {
+        decoded.clear();
+        while decoded.len() < LOCATE_BATCH_LINES {
+            line.clear();
+            if input.read_until(b'\n', &mut line)? == 0 {
+                at_end = true;
+                break;
+            }
+            summary.lines += 1;
+            let text = line.strip_suffix(b"\n").unwrap_or(&line);
+            let text = text.strip_suffix(b"\r").unwrap_or(text);
+            if text.iter().all(u8::is_ascii_whitespace) {
                 continue;
             }
-        };
-        match pipeline.push(&hit) {
-            Err(e) => reject(&mut summary, n, e.reason(), &e),
-            Ok(out) => {
-                summary.hits += 1;
-                let net = &pipeline.config().network;
-                match out {
-                    Output::Fix(fix) => {
-                        summary.fixes += 1;
-                        FixRecord::new(&fix, net).write_line(&mut out_chunk);
-                    }
-                    Output::NoFix(nofix) => {
-                        *summary.nofixes.entry(nofix.error.reason()).or_default() += 1;
-                        if write_nofix {
-                            serde_json::to_writer(&mut out_chunk, &NoFixRecord::new(&nofix, net))?;
-                            out_chunk.push(b'\n');
-                        }
-                    }
-                    Output::Pending(p) => {
-                        *summary.pending.entry(p.reason()).or_default() += 1;
-                    }
+            let hit = decoder.decode_line(text, &pipeline.config().network);
+            decoded.push((summary.lines, hit));
+        }
+        outputs.clear();
+        for (n, hit) in &decoded {
+            let hit = match hit {
+                Ok(h) => h,
+                Err(e) => {
+                    reject(&mut summary, *n, e.reason(), e);
+                    continue;
+                }
+            };
+            match pipeline.push(hit) {
+                Err(e) => reject(&mut summary, *n, e.reason(), &e),
+                Ok(out) => {
+                    summary.hits += 1;
+                    outputs.push(out);
                 }
             }
+            if hit.t_ns > newest_ns {
+                newest_ns = hit.t_ns;
+            }
+            if n.is_multiple_of(EXPIRE_EVERY_LINES) {
+                pipeline.expire(newest_ns);
+            }
         }
-        if hit.t_ns > newest_ns {
-            newest_ns = hit.t_ns;
+        let net = &pipeline.config().network;
+        for out in &outputs {
+            match out {
+                Output::Fix(fix) => {
+                    summary.fixes += 1;
+                    FixRecord::new(fix, net).write_line(&mut out_chunk);
+                }
+                Output::NoFix(nofix) => {
+                    *summary.nofixes.entry(nofix.error.reason()).or_default() += 1;
+                    if write_nofix {
+                        serde_json::to_writer(&mut out_chunk, &NoFixRecord::new(nofix, net))?;
+                        out_chunk.push(b'\n');
+                    }
+                }
+                Output::Pending(p) => {
+                    *summary.pending.entry(p.reason()).or_default() += 1;
+                }
+            }
         }
         if out_chunk.len() >= OUTPUT_CHUNK_BYTES {
             output.write_all(&out_chunk)?;
             out_chunk.clear();
-        }
-        if n % 4096 == 0 {
-            pipeline.expire(newest_ns);
         }
     }
     output.write_all(&out_chunk)?;
@@ -556,4 +580,90 @@ pub fn locate(args: &LocateArgs) -> Result<()> {
         "locate finished"
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::records::HitRecord;
+    use crate::sim::Scenario;
+
+    /// The Rhine scenario's hit lines over `duration_s`, its config, and the
+    /// same lines with bad ones put in: a malformed line, an unknown sensor and
+    /// a repeated hit (which the grouper rejects), some within one batch.
+    fn rhine_lines(duration_s: f64) -> (Config, Vec<String>) {
+        let mut scenario = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
+        scenario.simulation.duration_s = duration_s;
+        let out = scenario.run();
+        let net = &scenario.config.network;
+        let mut lines: Vec<String> = out
+            .hits
+            .iter()
+            .map(|h| serde_json::to_string(&HitRecord::new(h, net)).expect("hit line"))
+            .collect();
+        for at in [70, 300, 301, 1000] {
+            let repeated = lines[at - 1].clone();
+            lines.insert(at, repeated);
+        }
+        lines.insert(75, "not json".into());
+        lines.insert(302, r#"{"sensor":"NOPE","emitter":"E-1","t_ns":1}"#.into());
+        lines.insert(5, String::new());
+        (scenario.config, lines)
+    }
+
+    #[test]
+    fn batched_locate_writes_and_counts_what_a_hit_at_a_time_gives() {
+        let (config, lines) = rhine_lines(300.0);
+        assert!(lines.len() > 10 * LOCATE_BATCH_LINES, "{}", lines.len());
+        let input = lines.join("\n") + "\n";
+
+        let mut pipeline = Pipeline::new(config.clone(), config.solver.method);
+        let mut out = Vec::new();
+        let summary =
+            locate_stream(&mut pipeline, &mut input.as_bytes(), &mut out, true).expect("locates");
+
+        // The same lines one at a time, as `locate` took them before batching.
+        let mut reference = Pipeline::new(config.clone(), config.solver.method);
+        let mut decoder = Decoder::new();
+        let mut expected = Vec::new();
+        let (mut fixes, mut rejected, mut newest_ns) = (0, 0, i64::MIN);
+        for (i, line) in lines.iter().enumerate() {
+            let n = i as u64 + 1;
+            if line.trim().is_empty() {
+                continue;
+            }
+            let Ok(hit) = decoder.decode_line(line.as_bytes(), &config.network) else {
+                rejected += 1;
+                continue;
+            };
+            match reference.push(&hit) {
+                Err(_) => rejected += 1,
+                Ok(Output::Fix(fix)) => {
+                    fixes += 1;
+                    FixRecord::new(&fix, &config.network).write_line(&mut expected);
+                }
+                Ok(Output::NoFix(nofix)) => {
+                    serde_json::to_writer(
+                        &mut expected,
+                        &NoFixRecord::new(&nofix, &config.network),
+                    )
+                    .expect("nofix line");
+                    expected.push(b'\n');
+                }
+                Ok(Output::Pending(_)) => {}
+            }
+            newest_ns = newest_ns.max(hit.t_ns);
+            if n.is_multiple_of(EXPIRE_EVERY_LINES) {
+                reference.expire(newest_ns);
+            }
+        }
+        assert!(fixes > 500, "{fixes} fixes");
+        assert_eq!(summary.fixes, fixes);
+        assert_eq!(summary.lines, lines.len() as u64);
+        assert_eq!(summary.rejected.values().sum::<u64>(), rejected);
+        assert_eq!(summary.rejected.get("duplicate"), Some(&4));
+        assert_eq!(summary.rejected.get("malformed"), Some(&1));
+        assert_eq!(summary.rejected.get("unknown_sensor"), Some(&1));
+        assert!(out == expected, "the output differs from a line at a time");
+    }
 }

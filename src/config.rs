@@ -12,6 +12,7 @@ use serde::Deserialize;
 
 use crate::geo::{GeoError, InverseLattice, UtmFrame};
 use crate::model::{FastMap, SensorIndex};
+use crate::records::JsonIds;
 use crate::solver::geometry::{chi2_upper_quantile, Chi2Table};
 
 pub mod dashboard;
@@ -300,6 +301,8 @@ pub struct Network {
     /// Per-sensor 1-sigma timing error, seconds.
     pub timing_sigma_s: Vec<f64>,
     index: FastMap<String, SensorIndex>,
+    /// `ids` as JSON strings, for the fix line.
+    ids_json: JsonIds,
     /// [`Network::to_geodetic`] within reach of the sensors.
     inverse: Option<InverseLattice>,
 }
@@ -321,6 +324,12 @@ impl Network {
     #[must_use]
     pub fn len(&self) -> usize {
         self.ids.len()
+    }
+
+    /// The ids as JSON strings, quoted and escaped, in the order of `ids`.
+    #[must_use]
+    pub fn ids_json(&self) -> &JsonIds {
+        &self.ids_json
     }
 
     #[must_use]
@@ -427,11 +436,13 @@ impl Network {
         let origin_m = origin_m.map(f64::round);
         let utm_pairs: Vec<(f64, f64)> = utm.iter().map(|p| (p.x, p.y)).collect();
         let inverse = InverseLattice::around(&frame, &utm_pairs);
+        let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
         Ok(Self {
             name: name.to_owned(),
             frame,
             origin_m,
-            ids: sensors.iter().map(|s| s.id.clone()).collect(),
+            ids_json: JsonIds::of(&ids),
+            ids,
             lat_lon_deg,
             positions_m: utm.iter().map(|p| p - origin_m).collect(),
             timing_sigma_s,

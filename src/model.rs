@@ -27,6 +27,25 @@ impl SensorIndex {
     }
 }
 
+/// Whether `sensor` is seen here for the first time, and marks it seen: `seen`
+/// holds a network's first 64 sensors as bits (sensor indices are small, a
+/// network's order in its config); beyond them `seen_before` searches the
+/// caller's earlier ones.
+pub fn first_sighting(
+    seen: &mut u64,
+    sensor: SensorIndex,
+    seen_before: impl FnOnce() -> bool,
+) -> bool {
+    match 1_u64.checked_shl(u32::from(sensor.0)) {
+        Some(bit) => {
+            let fresh = *seen & bit == 0;
+            *seen |= bit;
+            fresh
+        }
+        None => !seen_before(),
+    }
+}
+
 /// A radar transmitter's identity as the MRDs characterise it (for example
 /// `E-244690000`). Interned: clones share one allocation.
 #[derive(Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]

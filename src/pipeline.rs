@@ -9,7 +9,7 @@ use nalgebra::Vector2;
 use crate::config::{Config, Method};
 use crate::deadline::Deadlines;
 use crate::integrity::IntegrityMonitor;
-use crate::model::{EmitterId, FastMap, Hit, SensorIndex, NS_PER_S};
+use crate::model::{first_sighting, EmitterId, FastMap, Hit, SensorIndex, NS_PER_S};
 use crate::solver::{self, Hint, Observation, RatePrior, Solution, SolveError, Window};
 use crate::sweep::{Grouped, Grouper, Pending, Rejection, StoredHit};
 
@@ -380,8 +380,7 @@ impl Pipeline {
             let mut s: Vec<SensorIndex> = Vec::with_capacity(hits.len());
             let mut seen = 0_u64;
             for (i, h) in hits.iter().enumerate() {
-                if used(i) && solver::first_sighting(&mut seen, h.sensor, || s.contains(&h.sensor))
-                {
+                if used(i) && first_sighting(&mut seen, h.sensor, || s.contains(&h.sensor)) {
                     s.push(h.sensor);
                 }
             }
@@ -460,6 +459,9 @@ impl Pipeline {
 /// Splits a window's hits into those of sensors in use (`kept`) and those of
 /// excluded sensors (`left_out`); returns the kept hits and where their newest
 /// rotation starts.
+// Taken rarely: out of line, so that the common path's code stays small
+// (the instruction cache; docs/performance.md, eighteenth session).
+#[cold]
 fn split_excluded<'a>(
     integrity: &IntegrityMonitor,
     hits: &[StoredHit],
@@ -512,6 +514,9 @@ impl Probe<'_> {
     /// that completed it is one of theirs, and feeds the verdict on that hit to the
     /// monitor. The probe's solution is evidence only; it is never published.
     #[allow(clippy::too_many_arguments)]
+    // Taken rarely: out of line, so that the common path's code stays small
+    // (the instruction cache; docs/performance.md, eighteenth session).
+    #[cold]
     fn run(
         &self,
         integrity: &mut IntegrityMonitor,

@@ -70,24 +70,62 @@ pub struct FixRecord<'a> {
     pub excluded: Vec<ExcludedRecord<'a>>,
 }
 
+/// Sensor ids as JSON strings, quotes and escapes included, in the order of
+/// the ids they were made from (a network's, [`Network::ids_json`]): the fix
+/// line lists a window's sensors by id, and copying these costs less than
+/// checking each id for what JSON escapes, line after line.
+#[derive(Debug, Clone, Default)]
+pub struct JsonIds(Vec<Box<[u8]>>);
+
+impl JsonIds {
+    #[must_use]
+    pub fn of(ids: &[String]) -> Self {
+        Self(
+            ids.iter()
+                .map(|id| json_string(id).into_boxed_slice())
+                .collect(),
+        )
+    }
+}
+
 /// The ids of a fix's sensors, in the fix's order; serialises as a JSON array of
 /// strings without collecting them.
 #[derive(Clone, Copy)]
 pub struct SensorIds<'a> {
     indices: &'a [SensorIndex],
     ids: &'a [String],
+    /// `ids` as JSON strings.
+    quoted: &'a JsonIds,
 }
 
 impl<'a> SensorIds<'a> {
-    /// The ids in `ids` (a network's sensor ids) of `indices`.
+    /// The ids in `ids` (a network's sensor ids, and `quoted`, the same as JSON
+    /// strings) of `indices`.
     #[must_use]
-    pub fn new(indices: &'a [SensorIndex], ids: &'a [String]) -> Self {
-        Self { indices, ids }
+    pub fn new(indices: &'a [SensorIndex], ids: &'a [String], quoted: &'a JsonIds) -> Self {
+        debug_assert_eq!(ids.len(), quoted.0.len());
+        Self {
+            indices,
+            ids,
+            quoted,
+        }
     }
 
     pub fn iter(&self) -> impl ExactSizeIterator<Item = &'a str> + 'a {
         let ids = self.ids;
         self.indices.iter().map(move |i| ids[i.get()].as_str())
+    }
+
+    /// Appends the ids as a JSON array, the same bytes as serde_json's.
+    fn write_json(&self, out: &mut Vec<u8>) {
+        out.push(b'[');
+        for (n, i) in self.indices.iter().enumerate() {
+            if n > 0 {
+                out.push(b',');
+            }
+            out.extend_from_slice(&self.quoted.0[i.get()]);
+        }
+        out.push(b']');
     }
 
     #[must_use]
@@ -111,6 +149,15 @@ impl Serialize for SensorIds<'_> {
 /// Whether `bytes` holds a byte JSON escapes: `"`, `\` or one below 0x20.
 fn needs_escape(bytes: &[u8]) -> bool {
     bytes.iter().any(|&b| b < 0x20 || b == b'"' || b == b'\\')
+}
+
+/// `s` as a JSON string, with its quotes, escaped as serde_json escapes it.
+pub(crate) fn json_string(s: &str) -> Vec<u8> {
+    let mut out = Vec::with_capacity(s.len() + 2);
+    out.push(b'"');
+    push_str_contents(&mut out, s);
+    out.push(b'"');
+    out
 }
 
 /// Appends the contents of `s` as a JSON string, without its quotes, with
@@ -205,15 +252,9 @@ impl FixRecord<'_> {
         push_f64(out, self.ellipse95.semi_minor_m);
         out.extend_from_slice(br#","orientation_deg":"#);
         push_f64(out, self.ellipse95.orientation_deg);
-        out.extend_from_slice(br#"},"sensors":["#);
-        for (i, s) in self.sensors.iter().enumerate() {
-            out.extend_from_slice(if i == 0 { b"\"" } else { br#"",""# });
-            push_str_contents(out, s);
-        }
-        if !self.sensors.is_empty() {
-            out.push(b'"');
-        }
-        out.extend_from_slice(br#"],"method":""#);
+        out.extend_from_slice(br#"},"sensors":"#);
+        self.sensors.write_json(out);
+        out.extend_from_slice(br#","method":""#);
         push_own_label(out, self.method);
         out.extend_from_slice(br#"","motion":""#);
         push_own_label(out, self.motion);
@@ -300,7 +341,7 @@ impl<'a> FixRecord<'a> {
                 semi_minor_m: e.semi_minor_m,
                 orientation_deg: e.orientation_deg,
             },
-            sensors: SensorIds::new(&fix.sensors, &net.ids),
+            sensors: SensorIds::new(&fix.sensors, &net.ids, net.ids_json()),
             method: s.method.as_str(),
             motion: s.motion.as_str(),
             sog_mps: sog,
@@ -464,6 +505,7 @@ mod tests {
     /// are `x`, with every optional number present.
     fn record<'a>(
         ids: &'a [String],
+        quoted: &'a JsonIds,
         indices: &'a [SensorIndex],
         text: &'a str,
         x: f64,
@@ -484,7 +526,7 @@ mod tests {
                 semi_minor_m: -x,
                 orientation_deg: x * 0.1,
             },
-            sensors: SensorIds::new(indices, ids),
+            sensors: SensorIds::new(indices, ids, quoted),
             method: "gauss_newton",
             motion: "constant_velocity",
             sog_mps: Some(x),
@@ -562,7 +604,8 @@ mod tests {
         for text in odd {
             let ids: Vec<String> = odd.iter().map(|s| format!("{s}{text}")).collect();
             let idx = indices(ids.len());
-            assert_written_as_serde_json_writes_it(&record(&ids, &idx, text, 1.5));
+            let quoted = JsonIds::of(&ids);
+            assert_written_as_serde_json_writes_it(&record(&ids, &quoted, &idx, text, 1.5));
         }
     }
 
@@ -581,8 +624,9 @@ mod tests {
     fn non_finite_numbers_are_written_as_null_as_serde_json_writes_them() {
         let ids = vec!["R1".to_owned(), "R2".to_owned()];
         let idx = indices(ids.len());
+        let quoted = JsonIds::of(&ids);
         for x in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-            let rec = record(&ids, &idx, "E-1", x);
+            let rec = record(&ids, &quoted, &idx, "E-1", x);
             assert_written_as_serde_json_writes_it(&rec);
             let mut line = Vec::new();
             rec.write_line(&mut line);
@@ -594,6 +638,7 @@ mod tests {
     fn extreme_and_awkward_numbers_are_written_as_serde_json_writes_them() {
         let ids = vec!["R1".to_owned()];
         let idx = indices(ids.len());
+        let quoted = JsonIds::of(&ids);
         for x in [
             0.0,
             -0.0,
@@ -611,7 +656,7 @@ mod tests {
             f64::EPSILON,
             5e-324,
         ] {
-            assert_written_as_serde_json_writes_it(&record(&ids, &idx, "E-1", x));
+            assert_written_as_serde_json_writes_it(&record(&ids, &quoted, &idx, "E-1", x));
         }
     }
 
@@ -619,7 +664,8 @@ mod tests {
     fn absent_optional_fields_no_sensors_and_no_exclusions_are_written_as_serde_json_writes_them() {
         let ids: Vec<String> = Vec::new();
         let idx = indices(0);
-        let mut rec = record(&ids, &idx, "E-1", 2.0);
+        let quoted = JsonIds::of(&ids);
+        let mut rec = record(&ids, &quoted, &idx, "E-1", 2.0);
         rec.sog_mps = None;
         rec.cog_deg = None;
         rec.rot_deg_s = None;
@@ -633,7 +679,8 @@ mod tests {
     fn sensor_ids_are_written_in_the_order_of_their_indices() {
         let ids = vec!["A".to_owned(), "B".to_owned(), "C".to_owned()];
         let idx = vec![SensorIndex(2), SensorIndex(0), SensorIndex(1)];
-        let sensors = SensorIds::new(&idx, &ids);
+        let quoted = JsonIds::of(&ids);
+        let sensors = SensorIds::new(&idx, &ids, &quoted);
         assert_eq!(sensors.iter().collect::<Vec<_>>(), ["C", "A", "B"]);
         assert_eq!(
             serde_json::to_string(&sensors).expect("serialises"),
@@ -651,7 +698,8 @@ mod tests {
             bits in any::<u64>(),
         ) {
             let idx = indices(ids.len());
-            assert_written_as_serde_json_writes_it(&record(&ids, &idx, &text, f64::from_bits(bits)));
+            let quoted = JsonIds::of(&ids);
+            assert_written_as_serde_json_writes_it(&record(&ids, &quoted, &idx, &text, f64::from_bits(bits)));
         }
     }
 }

@@ -12,7 +12,7 @@ use std::collections::VecDeque;
 use crate::admission::TokenBucket;
 use crate::config::{GroupingConfig, RadarConfig};
 use crate::deadline::Deadlines;
-use crate::model::{EmitterId, FastMap, Hit, SensorIndex, NS_PER_S};
+use crate::model::{first_sighting, EmitterId, FastMap, Hit, SensorIndex, NS_PER_S};
 
 /// Share of a period by which rotation slots stop short of a whole rotation, so
 /// that the same sensor's hit one rotation earlier falls in the older slot even
@@ -308,6 +308,9 @@ impl Grouper {
 
     /// Forgets the stalest eighth of the emitters (by newest hit), so that a
     /// stream of new ids costs amortised O(log n) per id.
+    // Taken rarely: out of line, so that the common path's code stays small
+    // (the instruction cache; docs/performance.md, eighteenth session).
+    #[cold]
     fn evict_stalest(&mut self) {
         let mut newest: Vec<i64> = self
             .emitters
@@ -460,19 +463,19 @@ impl Grouper {
         let period_ns = period_s * NS_PER_S;
         self.window.clear();
         let mut sweep_start = 0;
-        let mut slot_end = newest_ns;
+        // Newest first, so the first hit of a sensor in a slot is its newest.
+        // Each slot goes on from where the newer one stopped: the history is
+        // time-sorted, so the hits before that are the newer slot's.
+        let mut older = st.history.iter().rev().peekable();
         for slot in 0..self.grouping.window_rotations {
             let slot_start = newest_ns - ((f64::from(slot) + 1.0 - SLOT_GUARD) * period_ns) as i64;
             let before = self.window.len();
-            // Newest first, so the first hit of a sensor in a slot is its newest.
-            for h in st.history.iter().rev() {
-                if h.t_ns > slot_end {
-                    continue;
-                }
-                if h.t_ns <= slot_start {
-                    break;
-                }
-                if !self.window[before..].iter().any(|w| w.sensor == h.sensor) {
+            let mut seen = 0_u64;
+            while let Some(h) = older.next_if(|h| h.t_ns > slot_start) {
+                let in_slot = &self.window[before..];
+                if first_sighting(&mut seen, h.sensor, || {
+                    in_slot.iter().any(|w| w.sensor == h.sensor)
+                }) {
                     self.window.push(*h);
                 }
             }
@@ -483,7 +486,6 @@ impl Grouper {
                     return Ok(Grouped::Pending(Pending::TooFewSensors { got }));
                 }
             }
-            slot_end = slot_start;
         }
         // Collected newest first; the solver wants time order.
         self.window.reverse();

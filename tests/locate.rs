@@ -118,6 +118,9 @@ fn malformed_lines_are_reported_with_their_line_number_and_the_rest_still_locate
     let (clean, _) = locate(&hits, "wls");
     let mut lines: Vec<String> = hits.lines().map(str::to_owned).collect();
     lines.insert(10, "this is not json".into());
+    // A hit repeated: the grouper, not the decoder, rejects it.
+    let repeated = lines[14].clone();
+    lines.insert(15, repeated);
     lines.insert(20, r#"{"sensor":"NOPE","emitter":"E-1","t_ns":1}"#.into());
     lines.insert(
         30,
@@ -125,8 +128,15 @@ fn malformed_lines_are_reported_with_their_line_number_and_the_rest_still_locate
     );
     let (records, stderr) = locate(&(lines.join("\n") + "\n"), "wls");
     assert!(stderr.contains("line 11:"), "{stderr}");
+    assert!(stderr.contains("line 16: duplicate"), "{stderr}");
     assert!(stderr.contains("line 21: unknown sensor"), "{stderr}");
     assert!(stderr.contains("line 31:"), "{stderr}");
+    // Reported in input order, whichever stage rejected the line.
+    let reported: Vec<u64> = stderr
+        .lines()
+        .filter_map(|l| l.strip_prefix("line ")?.split(':').next()?.parse().ok())
+        .collect();
+    assert_eq!(reported, [11, 16, 21, 31], "{stderr}");
     let count = |r: &[Value]| r.iter().filter(|x| x["type"] == "fix").count();
     assert_eq!(count(&records), count(&clean));
 }

@@ -20,7 +20,7 @@ use std::ops::Range;
 use nalgebra::{Matrix2, Vector2};
 
 use crate::config::{Method, Rotation, SolverConfig};
-use crate::model::SensorIndex;
+use crate::model::{first_sighting, SensorIndex};
 
 pub use geometry::{drms, ellipse95, Ellipse};
 
@@ -259,25 +259,6 @@ pub fn distinct_sensors(obs: &[Observation]) -> usize {
         n += usize::from(fresh);
     }
     n
-}
-
-/// Whether `sensor` is seen here for the first time, and marks it seen: `seen`
-/// holds a network's first 64 sensors as bits (sensor indices are small, a
-/// network's order in its config); beyond them `seen_before` searches the
-/// caller's earlier ones.
-pub fn first_sighting(
-    seen: &mut u64,
-    sensor: SensorIndex,
-    seen_before: impl FnOnce() -> bool,
-) -> bool {
-    match 1_u64.checked_shl(u32::from(sensor.0)) {
-        Some(bit) => {
-            let fresh = *seen & bit == 0;
-            *seen |= bit;
-            fresh
-        }
-        None => !seen_before(),
-    }
 }
 
 /// Relative distance from the hint beyond which an interval is not a period sample.

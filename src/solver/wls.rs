@@ -966,6 +966,9 @@ impl Start {
 /// closed-form fixes of every trio of the newest rotation, best start cost first,
 /// at most `MAX_RESTARTS` of them. A trio without a bad hit starts close to the
 /// answer and has the lowest cost.
+// Taken rarely: out of line, so that the common path's code stays small
+// (the instruction cache; docs/performance.md, eighteenth session).
+#[cold]
 fn restart_candidates(window: &Window<'_>, period_s: f64) -> Vec<ParamVec> {
     let sweep = window.sweep();
     let n = sweep.len();
@@ -1041,6 +1044,9 @@ fn kept_sensors(obs: &[Observation], excluded: &[usize]) -> usize {
 /// could see them. When more than a sixth of the hits look gross, or too few
 /// would be left to check the rest, the start is to blame, not the hits: the
 /// screen then fails and the caller tries another start.
+// Taken rarely: out of line, so that the common path's code stays small
+// (the instruction cache; docs/performance.md, eighteenth session).
+#[cold]
 fn screen_gross_outliers(
     obs: &[Observation],
     theta0: &ParamVec,
@@ -1629,6 +1635,9 @@ fn refine_motion(
 /// Why no start converged: near a singular geometry (collinear sensors, a danger
 /// circle) the information at the starting point is nearly singular, and that is
 /// the answer to give; otherwise the fit's own error stands.
+// Taken rarely: out of line, so that the common path's code stays small
+// (the instruction cache; docs/performance.md, eighteenth session).
+#[cold]
 fn explain_failure(
     window: &Window<'_>,
     theta0: &ParamVec,

@@ -120,7 +120,7 @@ impl Decoder {
         let text = std::str::from_utf8(line).map_err(|_| WireError::NotUtf8)?;
         let raw: WireHit<'_> = match scan::scan(text) {
             Some(raw) => raw,
-            None => serde_json::from_str(text).map_err(|e| WireError::Malformed(e.to_string()))?,
+            None => decode_with_serde(text)?,
         };
         let sensor = network
             .index_of(&raw.sensor)
@@ -174,6 +174,13 @@ pub fn lines(buf: &[u8]) -> impl Iterator<Item = &[u8]> {
     buf.split(|b| *b == b'\n')
         .map(|l| l.strip_suffix(b"\r").unwrap_or(l))
         .filter(|l| !l.iter().all(u8::is_ascii_whitespace))
+}
+
+/// A line not in the plain shape [`scan`](scan::scan) reads, read by serde_json:
+/// out of line, so that the common path's code stays small.
+#[cold]
+fn decode_with_serde(text: &str) -> Result<WireHit<'_>, WireError> {
+    serde_json::from_str(text).map_err(|e| WireError::Malformed(e.to_string()))
 }
 
 #[cfg(test)]

@@ -6,37 +6,51 @@
 //! reads exactly as serde_json reads them and returns `None` for anything else
 //! (whitespace, an escape, `rssi_dbm`, `null`, a negative or malformed number, a
 //! repeated or unknown field), which the decoder then hands to serde_json, errors
-//! and all. Decoding a line took 1,940 instructions with serde_json's derive
-//! and takes 1,260 with the scanner, the sensor and emitter lookups included
-//! (docs/performance.md, tenth session). The tests check that whatever it takes, serde_json reads the
-//! same from, and that it takes every line the simulator writes.
+//! and all. Decoding a line took 1,940 instructions with serde_json's derive,
+//! 1,253 with the first scanner (docs/performance.md, tenth session) and 1,022
+//! with this one (eighteenth session), the sensor and emitter lookups included.
+//! The tests check that whatever it takes, serde_json reads the same from, and
+//! that it takes every line the simulator writes.
 
 use std::borrow::Cow;
 
 use super::WireHit;
 
 /// The hit of `line`, or `None` when the line is not in the plain shape.
+///
+/// Each field is recognised by its whole head (`"sensor":` and so on) at once,
+/// and each value by one scan for its end, rather than byte by byte through a
+/// general string reader that returned the name to be matched.
 pub(super) fn scan(line: &str) -> Option<WireHit<'_>> {
-    let mut s = Scanner { text: line, at: 0 };
-    s.byte(b'{')?;
+    let bytes = line.as_bytes();
+    if bytes.first() != Some(&b'{') {
+        return None;
+    }
+    let mut s = Scanner { text: line, at: 1 };
     let (mut sensor, mut emitter, mut t_ns, mut seq) = (None, None, None, None);
     loop {
-        let key = s.string()?;
-        s.byte(b':')?;
-        match key {
-            "sensor" if sensor.is_none() => sensor = Some(s.string()?),
-            "emitter" if emitter.is_none() => emitter = Some(s.string()?),
-            "t_ns" if t_ns.is_none() => t_ns = Some(i64::try_from(s.natural()?).ok()?),
-            "seq" if seq.is_none() => seq = Some(s.natural()?),
-            _ => return None,
+        if sensor.is_none() && s.head(br#""sensor":"#) {
+            sensor = Some(s.string()?);
+        } else if emitter.is_none() && s.head(br#""emitter":"#) {
+            emitter = Some(s.string()?);
+        } else if t_ns.is_none() && s.head(br#""t_ns":"#) {
+            t_ns = Some(i64::try_from(s.natural()?).ok()?);
+        } else if seq.is_none() && s.head(br#""seq":"#) {
+            seq = Some(s.natural()?);
+        } else {
+            // A repeated, unknown or escaped field name, or no name at all.
+            return None;
         }
-        match s.next()? {
-            b',' => {}
-            b'}' => break,
+        match bytes.get(s.at)? {
+            b',' => s.at += 1,
+            b'}' => {
+                s.at += 1;
+                break;
+            }
             _ => return None,
         }
     }
-    if s.at != line.len() {
+    if s.at != bytes.len() {
         return None;
     }
     Some(WireHit {
@@ -55,45 +69,57 @@ struct Scanner<'a> {
 }
 
 impl<'a> Scanner<'a> {
-    fn next(&mut self) -> Option<u8> {
-        let b = *self.text.as_bytes().get(self.at)?;
-        self.at += 1;
-        Some(b)
-    }
-
-    fn byte(&mut self, want: u8) -> Option<()> {
-        (self.next()? == want).then_some(())
+    /// Whether a field's head (its quoted name and colon) comes next; if so it
+    /// is read.
+    fn head(&mut self, head: &[u8]) -> bool {
+        let found = self.text.as_bytes()[self.at..].starts_with(head);
+        if found {
+            self.at += head.len();
+        }
+        found
     }
 
     /// A string without escapes or control characters (which serde_json would
     /// either unescape or reject), as the text between its quotes.
     fn string(&mut self) -> Option<&'a str> {
-        self.byte(b'"')?;
-        let start = self.at;
-        loop {
-            match self.next()? {
-                b'"' => break,
-                b'\\' | 0..=0x1f => return None,
-                _ => {}
-            }
+        let bytes = self.text.as_bytes();
+        if bytes.get(self.at) != Some(&b'"') {
+            return None;
         }
+        let start = self.at + 1;
+        let len = bytes[start..]
+            .iter()
+            .position(|&b| b == b'"' || b == b'\\' || b < 0x20)?;
+        if bytes[start + len] != b'"' {
+            return None;
+        }
+        self.at = start + len + 1;
         // Both ends are at ASCII quotes, so on character boundaries.
-        self.text.get(start..self.at - 1)
+        self.text.get(start..start + len)
     }
 
     /// A non-negative integer as JSON writes one (no leading zero, no fraction,
     /// no exponent), that fits a `u64`.
     fn natural(&mut self) -> Option<u64> {
-        let bytes = self.text.as_bytes();
-        let start = self.at;
+        /// Digits that cannot overflow a `u64` (whose largest has 20).
+        const SAFE_DIGITS: usize = 19;
+        let digits = &self.text.as_bytes()[self.at..];
         let mut v: u64 = 0;
-        while let Some(d) = bytes.get(self.at).filter(|b| b.is_ascii_digit()) {
-            v = v.checked_mul(10)?.checked_add(u64::from(d - b'0'))?;
-            self.at += 1;
+        let mut n = 0;
+        while let Some(&d) = digits.get(n).filter(|d| d.is_ascii_digit()) {
+            let d = u64::from(d - b'0');
+            v = if n < SAFE_DIGITS {
+                v * 10 + d
+            } else {
+                v.checked_mul(10)?.checked_add(d)?
+            };
+            n += 1;
         }
-        let digits = self.at - start;
-        let leading_zero = digits > 1 && bytes[start] == b'0';
-        (digits > 0 && !leading_zero).then_some(v)
+        if n == 0 || (n > 1 && digits[0] == b'0') {
+            return None;
+        }
+        self.at += n;
+        Some(v)
     }
 }
 
