@@ -573,6 +573,45 @@ mod tests {
     }
 
     #[test]
+    fn a_sensor_seen_twice_in_a_rotation_enters_its_slot_once_with_its_newest_hit() {
+        // Indices from 64 on are beyond the bit set and take the search instead.
+        let sensors = [0_u16, 64, 1, 100];
+        let p = 2_400_000_000;
+        let at = |r: i64, k: usize| r * p + 300_000_000 * k as i64;
+        let mut hits: Vec<Hit> = (0..4)
+            .flat_map(|r| {
+                sensors
+                    .iter()
+                    .enumerate()
+                    .map(move |(k, &s)| hit(s, at(r, k)))
+            })
+            .collect();
+        // In the last rotation sensors 1 and 100 see the beam again 0.1 s
+        // later (spurious, but no duplicates: those are within 5 ms).
+        let last = 12;
+        hits.insert(last + 3, hit(1, at(3, 2) + 100_000_000));
+        hits.push(hit(100, at(3, 3) + 100_000_000));
+        let mut g = grouper(2);
+        let mut newest_window = None;
+        for h in &hits {
+            if let Ok(Grouped::Window(w)) = g.push(h) {
+                newest_window = Some(w.hits[w.sweep_start..].to_vec());
+            }
+        }
+        let slot = newest_window.expect("a window");
+        let mut ids: Vec<u16> = slot.iter().map(|h| h.sensor.0).collect();
+        ids.sort_unstable();
+        assert_eq!(ids, [0, 1, 64, 100], "{slot:?}");
+        for (sensor, t_ns) in [(1, at(3, 2) + 100_000_000), (100, at(3, 3) + 100_000_000)] {
+            let stored = StoredHit {
+                sensor: SensorIndex(sensor),
+                t_ns,
+            };
+            assert!(slot.contains(&stored), "{sensor}: {slot:?}");
+        }
+    }
+
+    #[test]
     fn a_late_hit_is_stored_but_completes_no_window() {
         let mut g = grouper(2);
         let hits = stream(4);
