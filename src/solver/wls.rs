@@ -182,7 +182,9 @@ impl Quad {
     ///
     /// Always inlined: compiled as a call, its results went back through memory
     /// and its terms of `theta` were recomputed for every hit (docs/
-    /// performance.md, fifteenth session).
+    /// performance.md, fifteenth session). A single copy out of line misses
+    /// the instruction cache 10 % less often but takes 2.6 % more
+    /// instructions, which loses (eighteenth session).
     #[inline(always)]
     fn at(obs: &[&Observation; LANES], theta: &ParamVec) -> Self {
         let lane = |f: fn(&Observation) -> f64| f64x4::new(std::array::from_fn(|l| f(obs[l])));
@@ -1044,8 +1046,9 @@ fn kept_sensors(obs: &[Observation], excluded: &[usize]) -> usize {
 /// could see them. When more than a sixth of the hits look gross, or too few
 /// would be left to check the rest, the start is to blame, not the hits: the
 /// screen then fails and the caller tries another start.
-// Taken rarely: out of line, so that the common path's code stays small
-// (the instruction cache; docs/performance.md, eighteenth session).
+// Taken only for windows whose start is not clean (one in twelve of the
+// benchmark's): out of line, so that the common path's code stays small (the
+// instruction cache; docs/performance.md, eighteenth session).
 #[cold]
 fn screen_gross_outliers(
     obs: &[Observation],
