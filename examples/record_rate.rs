@@ -58,6 +58,7 @@ fn main() -> anyhow::Result<()> {
                     rssi_dbm: None,
                 },
                 rejected: None,
+                solve_one_in: 1,
             });
             batch.push(Entry::Output {
                 shard,

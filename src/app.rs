@@ -633,6 +633,14 @@ impl EngineDriver {
                         break;
                     }
                     let wall_ns = wall_clock_ns();
+                    // Far behind (what is still queued after this batch): solve
+                    // fewer windows rather than drop hits on a full queue.
+                    self.engine.set_solve_one_in(crate::engine::solve_one_in(
+                        hits.len(),
+                        hits.max_capacity(),
+                        server.shed_from_queue_share,
+                        server.shed_max_one_in,
+                    ));
                     for hit in batch.drain(..) {
                         let transport = hit.transport;
                         self.handle(hit, wall_ns);
@@ -812,6 +820,7 @@ impl EngineDriver {
             wall_ns,
             hit: hit.clone(),
             rejected,
+            solve_one_in: self.engine.solving_one_in(),
         });
         let net = &self.engine.config().network;
         let output = match step {

@@ -745,6 +745,8 @@ pub struct RawServer {
     pub http_addr: std::net::SocketAddr,
     pub metrics_addr: std::net::SocketAddr,
     pub hit_queue_capacity: usize,
+    pub shed_from_queue_share: f64,
+    pub shed_max_one_in: u32,
     pub engine_shards: usize,
     pub realtime_priority: u8,
     pub udp_recv_buffer_bytes: usize,
@@ -771,6 +773,8 @@ impl Default for RawServer {
             http_addr: loopback(8080),
             metrics_addr: loopback(9100),
             hit_queue_capacity: 65_536,
+            shed_from_queue_share: 0.5,
+            shed_max_one_in: 4,
             engine_shards: 0,
             realtime_priority: 0,
             udp_recv_buffer_bytes: 4 << 20,
@@ -826,6 +830,12 @@ pub struct ServerConfig {
     pub metrics_addr: std::net::SocketAddr,
     /// Hits waiting for the engine tasks, at most (shared equally among them).
     pub hit_queue_capacity: usize,
+    /// The share of an engine's queue past which it solves fewer of each
+    /// emitter's windows ([`crate::engine::solve_one_in`]); 1: every window,
+    /// always.
+    pub shed_from_queue_share: f64,
+    /// The fewest windows shedding solves: one in this many (at least 1).
+    pub shed_max_one_in: u32,
     /// Engine tasks (at least one; a configured 0 is resolved by
     /// [`auto_engine_shards`]); emitters are divided among them by a hash of
     /// their id, and each task alone owns its emitters' pipeline and tracks.
@@ -892,6 +902,27 @@ impl ServerConfig {
             http_addr: raw.http_addr,
             metrics_addr: raw.metrics_addr,
             hit_queue_capacity: at_least_one("server.hit_queue_capacity", raw.hit_queue_capacity)?,
+            shed_from_queue_share: if raw.shed_from_queue_share > 0.0
+                && raw.shed_from_queue_share <= 1.0
+            {
+                raw.shed_from_queue_share
+            } else {
+                return Err(ConfigError::OutOfRange {
+                    key: "server.shed_from_queue_share",
+                    requirement: "above 0 and at most 1 (1: never shed)",
+                    value: raw.shed_from_queue_share,
+                });
+            },
+            shed_max_one_in: match raw.shed_max_one_in {
+                n @ 1..=64 => n,
+                n => {
+                    return Err(ConfigError::OutOfRange {
+                        key: "server.shed_max_one_in",
+                        requirement: "between 1 and 64",
+                        value: f64::from(n),
+                    })
+                }
+            },
             engine_shards: match raw.engine_shards {
                 0..=64 => resolve_engine_shards(raw.engine_shards),
                 n => {
@@ -1273,6 +1304,42 @@ mod daemon_config_tests {
             err.to_string().contains("server.realtime_priority"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn shedding_starts_at_half_the_queue_down_to_one_window_in_4_and_out_of_range_is_rejected() {
+        let c = Config::from_toml(EMBEDDED_DEFAULT).expect("valid");
+        assert_eq!(
+            (c.server.shed_from_queue_share, c.server.shed_max_one_in),
+            (0.5, 4)
+        );
+        let c = Config::from_toml_with_env(
+            EMBEDDED_DEFAULT,
+            vars(&[
+                ("BEAMFIX_SERVER__SHED_FROM_QUEUE_SHARE", "1"),
+                ("BEAMFIX_SERVER__SHED_MAX_ONE_IN", "64"),
+            ]),
+        )
+        .expect("valid");
+        assert_eq!(
+            (c.server.shed_from_queue_share, c.server.shed_max_one_in),
+            (1.0, 64)
+        );
+        for (key, bad) in [
+            ("SHED_MAX_ONE_IN", "0"),
+            ("SHED_MAX_ONE_IN", "65"),
+            ("SHED_FROM_QUEUE_SHARE", "0"),
+            ("SHED_FROM_QUEUE_SHARE", "1.5"),
+            ("SHED_FROM_QUEUE_SHARE", "nan"),
+        ] {
+            let err = Config::from_toml_with_env(
+                EMBEDDED_DEFAULT,
+                vars(&[(&format!("BEAMFIX_SERVER__{key}"), bad)]),
+            )
+            .expect_err("out of range");
+            let name = format!("server.{}", key.to_lowercase());
+            assert!(err.to_string().contains(&name), "{key}={bad}: {err}");
+        }
     }
 
     #[test]

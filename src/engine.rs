@@ -43,6 +43,35 @@ pub enum Step {
     },
 }
 
+/// How many of each emitter's completed windows an engine solves one of, with
+/// `backlog_hits` queued for it in a queue of `capacity_hits`: every one until
+/// the queue is fuller than `shed_from_share` of its capacity, then one in two,
+/// then fewer, evenly over the rest of the queue, down to one in `max_one_in`
+/// as it nears full (`shed_from_share` 1: every one, always).
+///
+/// The windows overlap (each hit is in its emitter's windows of the next two
+/// rotations), so solving fewer of them loses no hit: it lets an engine that has
+/// fallen behind catch up instead of dropping hits once its queue is full. It
+/// starts only well into the queue, so that a passing backlog (a preempted
+/// engine, a burst) costs no fixes (docs/performance.md, nineteenth session).
+#[must_use]
+pub fn solve_one_in(
+    backlog_hits: usize,
+    capacity_hits: usize,
+    shed_from_share: f64,
+    max_one_in: u32,
+) -> u32 {
+    let start_hits = (capacity_hits as f64 * shed_from_share.clamp(0.0, 1.0)) as usize;
+    let max_one_in = max_one_in.max(1);
+    if backlog_hits <= start_hits || start_hits >= capacity_hits {
+        return 1;
+    }
+    let over = (backlog_hits - start_hits - 1) as u64;
+    let span = (capacity_hits - start_hits) as u64;
+    let level = 2 + over.saturating_mul(u64::from(max_one_in - 1)) / span;
+    u32::try_from(level).unwrap_or(u32::MAX).min(max_one_in)
+}
+
 /// What one [`Engine::expire_step`] removed.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Expired {
@@ -256,6 +285,8 @@ pub struct Engine {
     /// map ([`Engine::snapshot_step`]).
     maps: SnapshotMaps,
     newest_hit_ns: Option<i64>,
+    /// One in how many of each emitter's windows are solved ([`solve_one_in`]).
+    solve_one_in: u32,
     /// Data time of the last expiry that made the pipeline forget emitters, until
     /// taken (the recording keeps it, for replay).
     core_expired_at_ns: Option<i64>,
@@ -276,6 +307,7 @@ impl Engine {
             removed: Vec::new(),
             maps: SnapshotMaps::default(),
             newest_hit_ns: None,
+            solve_one_in: 1,
             core_expired_at_ns: None,
             config,
         }
@@ -284,6 +316,18 @@ impl Engine {
     #[must_use]
     pub fn config(&self) -> &Arc<Config> {
         &self.config
+    }
+
+    /// From the next hit on, solves one in `one_in` of each emitter's
+    /// completed windows (1, the start: every one; see [`solve_one_in`]).
+    pub fn set_solve_one_in(&mut self, one_in: u32) {
+        self.solve_one_in = one_in.max(1);
+    }
+
+    /// One in how many of each emitter's windows are being solved.
+    #[must_use]
+    pub fn solving_one_in(&self) -> u32 {
+        self.solve_one_in
     }
 
     /// Feeds one decoded hit, received at process time `now_ns` when the wall
@@ -297,7 +341,7 @@ impl Engine {
             };
         }
         self.newest_hit_ns = Some(self.newest_hit_ns.map_or(hit.t_ns, |t| t.max(hit.t_ns)));
-        match self.pipeline.push(hit) {
+        match self.pipeline.push_solving_one_in(hit, self.solve_one_in) {
             Err(rejection) => Step::Rejected(rejection),
             Ok(Output::Pending(pending)) => Step::Pending(pending),
             Ok(Output::Fix(fix)) => {
@@ -573,6 +617,34 @@ mod tests {
             engine.push(h, 0, i64::MAX);
         }
         (config, engine)
+    }
+
+    #[test]
+    fn an_engine_behind_solves_fewer_windows_the_fuller_its_queue_up_to_the_limit() {
+        // Shedding from half of a queue of 32,768: one in two past 16,384,
+        // one in three past 21,846, one in four past 27,307.
+        let one_in: Vec<u32> = [
+            0,
+            16_384,
+            16_385,
+            21_846,
+            21_847,
+            27_307,
+            27_308,
+            32_768,
+            1 << 40,
+        ]
+        .iter()
+        .map(|&backlog| solve_one_in(backlog, 32_768, 0.5, 4))
+        .collect();
+        assert_eq!(one_in, [1, 1, 2, 2, 3, 3, 4, 4, 4]);
+        assert_eq!(solve_one_in(32_768, 32_768, 1.0, 4), 1, "1: never shed");
+        assert_eq!(
+            solve_one_in(32_768, 32_768, 0.5, 1),
+            1,
+            "one in one at most"
+        );
+        assert_eq!(solve_one_in(1, 32_768, 0.0, 64), 2, "from the first hit");
     }
 
     #[test]

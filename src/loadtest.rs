@@ -44,6 +44,10 @@ pub struct FleetArgs {
     /// with per-sensor keys, to measure what authentication costs.
     #[arg(long)]
     pub unsigned: bool,
+    /// `server.shed_from_queue_share` (default: the config's, 0.5); 1 solves
+    /// every window however far the engines fall behind.
+    #[arg(long)]
+    pub shed_from_queue_share: Option<f64>,
 }
 
 impl FleetArgs {
@@ -553,6 +557,13 @@ fn traffic(
     config.solver.method = args.method;
     anyhow::ensure!(args.shards <= 64, "--shards must be 0 (auto) or 1 to 64");
     config.server.engine_shards = args.engine_shards();
+    if let Some(share) = args.shed_from_queue_share {
+        anyhow::ensure!(
+            share > 0.0 && share <= 1.0,
+            "--shed-from-queue-share must be above 0 and at most 1"
+        );
+        config.server.shed_from_queue_share = share;
+    }
     if args.unsigned {
         config.auth.allow_unauthenticated = true;
     } else {
@@ -694,8 +705,11 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
             .map_err(|_| anyhow::anyhow!("sender thread panicked"))??;
         let udp_port = addrs.udp.port();
         let look = || {
-            let (received, processed, queue_full) =
-                (udp.received.get(), udp.processed.get(), udp.queue_full.get());
+            let (received, processed, queue_full) = (
+                udp.received.get(),
+                udp.processed.get(),
+                udp.queue_full.get(),
+            );
             // The socket is read only once the daemon has handled all it received.
             let socket_empty = processed.saturating_add(queue_full) >= received
                 && udp_socket_stats(udp_port).is_some_and(|s| s.rx_queue_bytes == 0);
@@ -731,6 +745,10 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
             .iter()
             .map(|m| metrics.fixes.with_label_values(&[m.as_str()]).get())
             .sum();
+        let shed = metrics
+            .pending
+            .with_label_values(&[crate::sweep::Pending::Shed.reason()])
+            .get();
         let solve_mean_us = metrics.solve_seconds.get_sample_sum()
             / metrics.solve_seconds.get_sample_count().max(1) as f64
             * 1e6;
@@ -762,10 +780,12 @@ pub fn ingest(args: &IngestArgs) -> Result<()> {
         );
         println!(
             "engine:  {processed} hits in {:.2} s = {:.0} hits/s sustained (the last {:.0} ms \
-             after the last send); {fixes} fixes; mean grouping+solve {solve_mean_us:.1} us per window",
+             after the last send); {fixes} fixes; {shed} windows shed ({:.1} % of fixes and shed \
+             windows); mean grouping+solve {solve_mean_us:.1} us per window",
             drain_elapsed.as_secs_f64(),
             processed as f64 / drain_elapsed.as_secs_f64(),
-            drain_elapsed.saturating_sub(send_elapsed).as_secs_f64() * 1e3
+            drain_elapsed.saturating_sub(send_elapsed).as_secs_f64() * 1e3,
+            shed as f64 / (fixes + shed).max(1) as f64 * 100.0
         );
         println!("{host}");
         Ok(())

@@ -139,6 +139,9 @@ impl AntennaRate {
 struct EmitterMemory {
     last_fix: Option<LastFix>,
     antenna: AntennaRate,
+    /// Windows left unsolved since the last solved one
+    /// ([`Pipeline::push_solving_one_in`]).
+    windows_shed: u32,
     /// The instant this memory is queued at in `Pipeline::memory_deadlines`.
     queued_ns: i64,
 }
@@ -255,8 +258,19 @@ impl Pipeline {
         n
     }
 
-    /// Feeds one hit.
+    /// Feeds one hit; every window it completes is solved.
     pub fn push(&mut self, hit: &Hit) -> Result<Output, Rejection> {
+        self.push_solving_one_in(hit, 1)
+    }
+
+    /// Feeds one hit, solving only one in `one_in` of its emitter's completed
+    /// windows (1: every one): what an engine that has fallen behind does
+    /// ([`crate::engine::solve_one_in`]) rather than let its queue overflow and
+    /// drop hits. A window left unsolved gives [`Pending::Shed`]; its hits stay
+    /// in the emitter's next windows, which the solved one sees. An emitter
+    /// without a fix to start from has every window solved. Given the same hits
+    /// and the same `one_in` for each, the same windows are solved (replay).
+    pub fn push_solving_one_in(&mut self, hit: &Hit, one_in: u32) -> Result<Output, Rejection> {
         let view = match self.grouper.push(hit)? {
             Grouped::Pending(p) => return Ok(Output::Pending(p)),
             Grouped::Window(view) => view,
@@ -281,13 +295,6 @@ impl Pipeline {
             Method::Paper | Method::PaperPrinted => &hits[sweep_start..],
         };
         let t_ref_ns = mean_ns(reference);
-        self.obs.clear();
-        self.obs.extend(hits.iter().map(|h| Observation {
-            sensor: h.sensor,
-            pos_m: net.position(h.sensor),
-            t_s: (h.t_ns - t_ref_ns) as f64 / NS_PER_S,
-            sigma_s: net.timing_sigma_s[h.sensor.get()],
-        }));
         // What is older than twice the emitter timeout is not used, whether or
         // not an expiry pass has removed it yet.
         let stale_ns = memory_stale_ns(&self.config);
@@ -302,6 +309,18 @@ impl Pipeline {
                 })
             },
         );
+        if memory.last_fix.is_some() && memory.windows_shed.saturating_add(1) < one_in {
+            memory.windows_shed += 1;
+            return Ok(Output::Pending(Pending::Shed));
+        }
+        memory.windows_shed = 0;
+        self.obs.clear();
+        self.obs.extend(hits.iter().map(|h| Observation {
+            sensor: h.sensor,
+            pos_m: net.position(h.sensor),
+            t_s: (h.t_ns - t_ref_ns) as f64 / NS_PER_S,
+            sigma_s: net.timing_sigma_s[h.sensor.get()],
+        }));
         if memory.antenna.information > 0.0
             && t_ref_ns.saturating_sub(memory.antenna.t_ns) > stale_ns
         {
@@ -600,6 +619,71 @@ mod tests {
 
     fn rms(e: &[f64]) -> f64 {
         (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn shedding_solves_one_in_n_of_each_emitters_windows_and_keeps_the_accuracy() {
+        let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
+        sc.simulation.duration_s = 120.0;
+        let hits = sc.run().hits;
+        let error_m = |f: &Fix| {
+            let v = sc.vessels.iter().find(|v| v.emitter == f.emitter);
+            let truth = v.expect("vessel").state_at(sc.simulation.start_ns, f.t_ns);
+            (f.solution.position_m - truth.position_m).norm()
+        };
+        let (mut every, mut shed) = (
+            Pipeline::new(sc.config.clone(), Method::Wls),
+            Pipeline::new(sc.config.clone(), Method::Wls),
+        );
+        let (mut every_errors, mut shed_errors) = (Vec::new(), Vec::new());
+        // Per emitter, the outcomes of its windows: 'F' a fix, 'N' no fix,
+        // '-' shed.
+        let mut outcomes: std::collections::BTreeMap<EmitterId, String> = Default::default();
+        for h in &hits {
+            let windows_before = outcomes.values().map(String::len).sum::<usize>();
+            match shed.push_solving_one_in(h, 3) {
+                Ok(Output::Fix(f)) => {
+                    shed_errors.push(error_m(&f));
+                    outcomes.entry(f.emitter).or_default().push('F');
+                }
+                Ok(Output::NoFix(n)) => outcomes.entry(n.emitter).or_default().push('N'),
+                Ok(Output::Pending(Pending::Shed)) => {
+                    outcomes.entry(h.emitter.clone()).or_default().push('-');
+                }
+                _ => {}
+            }
+            // The same hits complete the same windows, solved or not.
+            let completed = outcomes.values().map(String::len).sum::<usize>() > windows_before;
+            match every.push(h) {
+                Ok(Output::Fix(f)) => {
+                    every_errors.push(error_m(&f));
+                    assert!(completed);
+                }
+                Ok(Output::NoFix(_)) => assert!(completed),
+                _ => assert!(!completed),
+            }
+        }
+        assert_eq!(outcomes.len(), sc.vessels.len());
+        for (emitter, o) in &outcomes {
+            // From its first fix on, two windows shed before each solved one.
+            let after_first = &o[o.find('F').expect("a fix")..];
+            let runs: Vec<usize> = after_first
+                .split(['F', 'N'])
+                .skip(1)
+                .map(str::len)
+                .collect();
+            let (last, between) = runs.split_last().expect("windows");
+            assert!(between.iter().all(|&n| n == 2), "{emitter}: {o}");
+            assert!(*last <= 2, "{emitter}: {o}");
+        }
+        assert!(shed_errors.len() * 3 <= every_errors.len() + 3 * outcomes.len());
+        assert!(shed_errors.len() * 3 + 9 >= every_errors.len());
+        assert!(
+            rms(&shed_errors) < 1.2 * rms(&every_errors),
+            "shed {} every {}",
+            rms(&shed_errors),
+            rms(&every_errors)
+        );
     }
 
     #[test]

@@ -62,6 +62,11 @@ pub enum Pending {
     TooFewSensors { got: usize },
     /// The hit was late; it is kept for later windows.
     Late,
+    /// The hit completed a window that was not solved: its engine was behind
+    /// and solved only one in so many of each emitter's windows
+    /// ([`crate::pipeline::Pipeline::push_solving_one_in`]). The hit is kept
+    /// for the emitter's next windows, the solved one among them.
+    Shed,
 }
 
 impl Pending {
@@ -72,6 +77,7 @@ impl Pending {
             Self::PeriodUnknown => "period_unknown",
             Self::TooFewSensors { .. } => "too_few_sensors",
             Self::Late => "late",
+            Self::Shed => "shed_under_load",
         }
     }
 }

@@ -109,6 +109,26 @@ tests:
             exp_annotations:
               summary: "hits dropped on a full queue (2/s); raise server.hit_queue_capacity or engine_shards"
 
+  - name: sustained shedding raises BeamfixShedding, a short spell does not
+    interval: 1m
+    input_series:
+      - series: 'beamfix_hits_pending_total{instance="a",job="beamfix",reason="shed_under_load"}'
+        values: '0x5 0+600x20'
+      - series: 'beamfix_hits_pending_total{instance="b",job="beamfix",reason="shed_under_load"}'
+        values: '0x5 0+600x3 1800x17'
+    alert_rule_test:
+      - eval_time: 10m
+        alertname: BeamfixShedding
+        exp_alerts: []
+      - eval_time: 20m
+        alertname: BeamfixShedding
+        exp_alerts:
+          - exp_labels:
+              severity: warning
+              instance: a
+            exp_annotations:
+              summary: "engines behind, 10 windows/s left unsolved; give the daemon more cores"
+
   - name: an unanswering daemon raises BeamfixDown
     interval: 1m
     input_series:

@@ -65,6 +65,17 @@ groups:
         annotations:
           summary: "hits dropped on a full queue ({{ $value | humanize }}/s); raise server.hit_queue_capacity or engine_shards"
 
+      - alert: BeamfixShedding
+        # Engines behind for ten minutes solve only some windows
+        # (server.shed_from_queue_share; no hit is lost, fixes come less
+        # often): the host is short of CPU for this traffic.
+        expr: sum by (instance) (rate(beamfix_hits_pending_total{reason="shed_under_load"}[5m])) > 0
+        for: 10m
+        labels:
+          severity: warning
+        annotations:
+          summary: "engines behind, {{ $value | humanize }} windows/s left unsolved; give the daemon more cores"
+
       - alert: BeamfixHitsRejected
         # More than 5 % of received hit lines rejected (malformed, unknown
         # sensor, too late, ...): usually a misconfigured sensor.

@@ -80,6 +80,9 @@ pub enum Entry {
         hit: Hit,
         /// The pipeline's rejection label, when it rejected the hit.
         rejected: Option<&'static str>,
+        /// One in how many of each emitter's windows the engine was solving
+        /// ([`crate::engine::Engine::solving_one_in`]); replay solves the same.
+        solve_one_in: u32,
     },
     Output {
         shard: u16,
@@ -363,15 +366,17 @@ fn replay_shard(
                 format!("seq {}: recorded {} not replayed", r.seq, r.kind),
             );
         }
-        let hit = match event {
+        let (hit, solve_one_in) = match event {
             store::Event::Expiry { data_ns, .. } => {
                 pipeline.expire(*data_ns);
                 continue;
             }
-            store::Event::Hit { hit, .. } => hit,
+            store::Event::Hit {
+                hit, solve_one_in, ..
+            } => (hit, *solve_one_in),
         };
         summary.hits += 1;
-        let line = match pipeline.push(hit) {
+        let line = match pipeline.push_solving_one_in(hit, solve_one_in) {
             Ok(PipelineOutput::Fix(fix)) => fix_line(&fix, net),
             Ok(PipelineOutput::NoFix(nofix)) => nofix_line(&nofix, net),
             Ok(PipelineOutput::Pending(_)) | Err(_) => {
@@ -518,22 +523,30 @@ mod tests {
         dir.join("rec.sqlite")
     }
 
-    /// Records a simulated run the way the engine does (one shard), returning
-    /// the lines written.
-    fn record_run(path: &Path, config: &Config, hits: &[Hit]) -> Vec<String> {
+    /// Records a simulated run the way the engine does (one shard), solving
+    /// one in `solve_one_in(i)` windows at the `i`-th hit, returning the lines
+    /// written.
+    fn record_run(
+        path: &Path,
+        config: &Config,
+        hits: &[Hit],
+        solve_one_in: &dyn Fn(usize) -> u32,
+    ) -> Vec<String> {
         let mut store = Store::create(path, &config.source_toml, 1, 0).expect("create");
         let mut pipeline = Pipeline::new(config.clone(), config.solver.method);
         let mut entries = Vec::new();
         let mut lines = Vec::new();
         for (i, h) in hits.iter().enumerate() {
             let seq = i as u64;
-            let out = pipeline.push(h);
+            let one_in = solve_one_in(i);
+            let out = pipeline.push_solving_one_in(h, one_in);
             entries.push(Entry::Hit {
                 shard: 0,
                 seq,
                 wall_ns: 0,
                 hit: h.clone(),
                 rejected: out.as_ref().err().map(|r| r.reason()),
+                solve_one_in: one_in,
             });
             let (kind, line, t_ns, emitter) = match out {
                 Ok(PipelineOutput::Fix(f)) => (
@@ -578,7 +591,7 @@ mod tests {
         let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
         sc.simulation.duration_s = duration_s;
         let hits = sc.run().hits;
-        let lines = record_run(&path, &sc.config, &hits);
+        let lines = record_run(&path, &sc.config, &hits, &|_| 1);
         (path, sc, hits, lines)
     }
 
@@ -594,6 +607,53 @@ mod tests {
             String::from_utf8(out).expect("utf8"),
             lines.join("\n") + "\n"
         );
+    }
+
+    #[test]
+    fn a_run_recorded_while_shedding_solves_replays_to_identical_lines() {
+        let path = temp_path("shed");
+        let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
+        sc.simulation.duration_s = 120.0;
+        let hits = sc.run().hits;
+        let every = record_run(&temp_path("shed-every"), &sc.config, &hits, &|_| 1);
+        // Spells of every window, one in two and one in four, as a backlog
+        // comes and goes.
+        let lines = record_run(&path, &sc.config, &hits, &|i| [1, 2, 4][(i / 300) % 3]);
+        assert!(
+            lines.len() * 10 < every.len() * 8,
+            "shed {} of {}",
+            lines.len(),
+            every.len()
+        );
+        let mut out = Vec::new();
+        let s = replay(&path, &mut out).expect("replay");
+        assert_eq!(s.mismatches, 0, "{:?}", s.examples);
+        assert_eq!(s.identical, lines.len() as u64);
+    }
+
+    #[test]
+    fn a_recording_from_before_shedding_replays_with_every_window_solved_and_is_brought_up_to_date()
+    {
+        let (path, sc, _, lines) = recorded_demo("v1", 60.0);
+        // Made as the first schema made it: without the column, at version 1.
+        let conn = rusqlite::Connection::open(&path).expect("open");
+        conn.execute_batch(
+            "ALTER TABLE hits DROP COLUMN solve_one_in;
+             UPDATE schema_version SET version = 1;",
+        )
+        .expect("to version 1");
+        drop(conn);
+        let s = replay(&path, &mut std::io::sink()).expect("replay");
+        assert_eq!((s.mismatches, s.identical), (0, lines.len() as u64));
+        drop(Store::create(&path, &sc.config.source_toml, 1, 0).expect("reopen to write"));
+        let conn = rusqlite::Connection::open(&path).expect("open");
+        let version: i64 = conn
+            .query_row("SELECT version FROM schema_version", [], |r| r.get(0))
+            .expect("version");
+        let one_in: i64 = conn
+            .query_row("SELECT max(solve_one_in) FROM hits", [], |r| r.get(0))
+            .expect("column");
+        assert_eq!((version, one_in), (store::SCHEMA_VERSION, 1));
     }
 
     #[test]
@@ -717,6 +777,7 @@ mod tests {
                 wall_ns: k as i64 * 1_000,
                 hit: hit(k as i64),
                 rejected: None,
+                solve_one_in: 1,
             })
             .collect();
         store.write(&entries, &config.network).expect("write");

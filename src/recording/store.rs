@@ -12,8 +12,12 @@ use crate::model::{EmitterId, Hit};
 
 use super::{Entry, OutputKind, RecordingError};
 
-/// Version of the schema below; a database of another version is refused.
-pub const SCHEMA_VERSION: i64 = 1;
+/// Version of the schema below. A version-1 database (without
+/// `hits.solve_one_in`) is read as if every window was solved, and the writer
+/// brings it to this version; a database of any other version is refused.
+pub const SCHEMA_VERSION: i64 = 2;
+/// The version before `hits.solve_one_in`.
+const SCHEMA_VERSION_BEFORE_SHEDDING: i64 = 1;
 /// Free pages one retention pass gives back to the file, at most (32 MiB of
 /// 4 KiB pages; a pass of `prune`'s deletes frees a few thousand).
 const VACUUM_PAGES_PER_PASS: i64 = 8192;
@@ -40,7 +44,8 @@ CREATE TABLE IF NOT EXISTS hits (
     t_ns INTEGER NOT NULL,
     sensor_seq INTEGER,
     rssi_dbm REAL,
-    rejected TEXT
+    rejected TEXT,
+    solve_one_in INTEGER NOT NULL DEFAULT 1
 );
 CREATE INDEX IF NOT EXISTS hits_by_time ON hits (t_ns);
 CREATE TABLE IF NOT EXISTS outputs (
@@ -93,14 +98,15 @@ pub struct Store {
     run_id: i64,
 }
 
-fn check_version(conn: &Connection) -> Result<(), RecordingError> {
+/// The database's schema version, if it is one this build reads.
+fn check_version(conn: &Connection) -> Result<i64, RecordingError> {
     let found: Option<i64> = conn
         .query_row("SELECT version FROM schema_version LIMIT 1", [], |r| {
             r.get(0)
         })
         .optional()?;
     match found {
-        Some(SCHEMA_VERSION) => Ok(()),
+        Some(v @ (SCHEMA_VERSION_BEFORE_SHEDDING | SCHEMA_VERSION)) => Ok(v),
         Some(v) => Err(RecordingError::SchemaVersion {
             found: v,
             expected: SCHEMA_VERSION,
@@ -139,7 +145,13 @@ impl Store {
                 [SCHEMA_VERSION],
             )?;
         }
-        check_version(&conn)?;
+        if check_version(&conn)? == SCHEMA_VERSION_BEFORE_SHEDDING {
+            // Its hits were all recorded with every window solved.
+            conn.execute_batch(
+                "ALTER TABLE hits ADD COLUMN solve_one_in INTEGER NOT NULL DEFAULT 1;",
+            )?;
+            conn.execute("UPDATE schema_version SET version = ?1", [SCHEMA_VERSION])?;
+        }
         conn.execute(
             "INSERT INTO runs (started_wall_ns, beamfix_version, engine_shards, config_toml)
              VALUES (?1, ?2, ?3, ?4)",
@@ -167,8 +179,8 @@ impl Store {
         {
             let mut hit = tx.prepare_cached(
                 "INSERT INTO hits (run_id, shard, seq, recorded_wall_ns, sensor, emitter, t_ns,
-                                   sensor_seq, rssi_dbm, rejected)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+                                   sensor_seq, rssi_dbm, rejected, solve_one_in)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
             )?;
             let mut output = tx.prepare_cached(
                 "INSERT INTO outputs (run_id, shard, seq, recorded_wall_ns, kind, emitter, t_ns, line)
@@ -186,6 +198,7 @@ impl Store {
                         wall_ns,
                         hit: h,
                         rejected,
+                        solve_one_in,
                     } => {
                         hit.execute(params![
                             run,
@@ -197,7 +210,8 @@ impl Store {
                             h.t_ns,
                             h.seq.map(as_i64),
                             h.rssi_dbm.map(f64::from),
-                            rejected
+                            rejected,
+                            solve_one_in
                         ])?;
                         written.hits += 1;
                     }
@@ -363,8 +377,17 @@ pub struct Run {
 /// What the engine of one shard did, in its order.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
-    Hit { seq: u64, hit: Hit },
-    Expiry { seq: u64, data_ns: i64 },
+    /// `solve_one_in`: the engine solved one in so many of the emitter's
+    /// windows when it handled the hit ([`crate::pipeline::Pipeline::push_solving_one_in`]).
+    Hit {
+        seq: u64,
+        hit: Hit,
+        solve_one_in: u32,
+    },
+    Expiry {
+        seq: u64,
+        data_ns: i64,
+    },
 }
 
 /// A recorded fix or no-fix line.
@@ -391,6 +414,8 @@ pub struct HitRow {
 #[derive(Debug)]
 pub struct Reader {
     conn: Connection,
+    /// Its schema version (one [`check_version`] accepts).
+    version: i64,
 }
 
 impl Reader {
@@ -412,8 +437,8 @@ impl Reader {
         if tables == 0 {
             return Err(RecordingError::NotARecording);
         }
-        check_version(&conn)?;
-        Ok(Self { conn })
+        let version = check_version(&conn)?;
+        Ok(Self { conn, version })
     }
 
     pub fn runs(&self) -> Result<Vec<Run>, RecordingError> {
@@ -440,10 +465,15 @@ impl Reader {
     ) -> Result<Vec<Event>, RecordingError> {
         let shard = i64::try_from(shard).unwrap_or(i64::MAX);
         let mut events = Vec::new();
-        let mut st = self.conn.prepare(
-            "SELECT seq, sensor, emitter, t_ns, sensor_seq, rssi_dbm FROM hits
-             WHERE run_id = ?1 AND shard = ?2 ORDER BY seq",
-        )?;
+        let mut st = self
+            .conn
+            .prepare(if self.version == SCHEMA_VERSION_BEFORE_SHEDDING {
+                "SELECT seq, sensor, emitter, t_ns, sensor_seq, rssi_dbm, 1 FROM hits
+             WHERE run_id = ?1 AND shard = ?2 ORDER BY seq"
+            } else {
+                "SELECT seq, sensor, emitter, t_ns, sensor_seq, rssi_dbm, solve_one_in FROM hits
+             WHERE run_id = ?1 AND shard = ?2 ORDER BY seq"
+            })?;
         let mut rows = st.query(params![run_id, shard])?;
         while let Some(r) = rows.next()? {
             let sensor: String = r.get(1)?;
@@ -463,6 +493,7 @@ impl Reader {
                     // Recorded from an f32, so this is exact.
                     rssi_dbm: r.get::<_, Option<f64>>(5)?.map(|v| v as f32),
                 },
+                solve_one_in: u32::try_from(r.get::<_, i64>(6)?).unwrap_or(1).max(1),
             });
         }
         let mut st = self.conn.prepare(

@@ -199,3 +199,59 @@ async fn rhine_traffic_over_udp_and_tcp_gives_accurate_fixes_and_matching_counts
     app.stop().await;
     collector.await.expect("collector");
 }
+
+/// An engine far behind (the whole run written down one TCP connection at once,
+/// a backlog of thousands of hits against shedding from 32) solves fewer
+/// windows and loses no hit; the windows it solves still give accurate fixes.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_engine_that_falls_behind_sheds_solves_and_loses_no_hit() {
+    use tokio::io::AsyncWriteExt;
+    let app = crate::helpers::spawn_app_with(|c| {
+        c.server.engine_shards = 1;
+        // From 32 hits of the 65,536.
+        c.server.shed_from_queue_share = 32.0 / 65_536.0;
+    })
+    .await;
+    let traffic = rhine(600.0);
+    let bytes: Vec<u8> = traffic
+        .hits
+        .iter()
+        .flat_map(|h| crate::helpers::line(h, &app.config))
+        .collect();
+    let mut tcp = tokio::net::TcpStream::connect(app.addrs.tcp)
+        .await
+        .expect("connect");
+    tcp.write_all(&bytes).await.expect("send");
+    app.wait_processed(traffic.hits.len() as u64).await;
+    let text = app.metrics_text().await;
+    let m = |series: &str| metric(&text, series);
+    let shed = m(r#"beamfix_hits_pending_total{reason="shed_under_load"}"#);
+    let fixes = m(r#"beamfix_fixes_total{method="wls"}"#);
+    let rejected: f64 = text
+        .lines()
+        .filter(|l| l.starts_with("beamfix_hits_rejected_total{"))
+        .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
+        .sum();
+    assert_eq!(rejected, 0.0, "no hit lost or refused");
+    assert!(shed > 50.0, "windows shed: {shed}");
+    // At most three shed for each solved one (server.shed_max_one_in = 4).
+    assert!(shed <= 3.0 * fixes + 30.0, "shed {shed}, fixes {fixes}");
+    assert!(fixes > 300.0, "fixes {fixes}");
+    // The vessels' newest fixes are where the vessels were.
+    for v in &traffic.scenario.vessels {
+        let path = format!("/api/v1/vessels/{}", v.emitter.as_str());
+        wait_until("the vessel in the REST view", || async {
+            app.get(&path).await.0 == 200
+        })
+        .await;
+        let fix = &app.get_json(&path).await["fix"];
+        let error_m = traffic.error_m(
+            v.emitter.as_str(),
+            fix["t_ns"].as_i64().expect("t_ns"),
+            fix["easting_m"].as_f64().expect("easting"),
+            fix["northing_m"].as_f64().expect("northing"),
+        );
+        assert!(error_m < 5.0, "{}: {error_m} m", v.emitter.as_str());
+    }
+    app.stop().await;
+}
