@@ -268,7 +268,7 @@ impl Pipeline {
     /// ([`crate::engine::solve_one_in`]) rather than let its queue overflow and
     /// drop hits. A window left unsolved gives [`Pending::Shed`]; its hits stay
     /// in the emitter's next windows, which the solved one sees. An emitter
-    /// without a fix to start from has every window solved. Given the same hits
+    /// without a fresh fix to start from has every window solved. Given the same hits
     /// and the same `one_in` for each, the same windows are solved (replay).
     pub fn push_solving_one_in(&mut self, hit: &Hit, one_in: u32) -> Result<Output, Rejection> {
         let view = match self.grouper.push(hit)? {
@@ -309,7 +309,11 @@ impl Pipeline {
                 })
             },
         );
-        if memory.last_fix.is_some() && memory.windows_shed.saturating_add(1) < one_in {
+        // Shed only behind a fix the solved windows start from (a fresh one).
+        let fresh_fix = memory
+            .last_fix
+            .is_some_and(|f| t_ref_ns.saturating_sub(f.t_ns) <= stale_ns);
+        if fresh_fix && memory.windows_shed.saturating_add(1) < one_in {
             memory.windows_shed += 1;
             return Ok(Output::Pending(Pending::Shed));
         }
