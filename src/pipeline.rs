@@ -691,6 +691,35 @@ mod tests {
     }
 
     #[test]
+    fn an_emitter_back_after_a_long_silence_has_its_first_windows_solved_while_shedding() {
+        let mut sc = Scenario::from_toml(crate::config::EMBEDDED_DEFAULT).expect("scenario");
+        sc.simulation.duration_s = 60.0;
+        let hits = sc.run().hits;
+        let gap_ns = 3 * sc.config.grouping.emitter_timeout_ns;
+        let mut p = Pipeline::new(sc.config.clone(), Method::Wls);
+        for h in &hits {
+            let _ = p.push_solving_one_in(h, 4);
+        }
+        // The same traffic again after three emitter timeouts: each vessel's
+        // fix from before is stale, so its first windows are all solved.
+        let mut first_after: std::collections::BTreeMap<EmitterId, bool> = Default::default();
+        for h in &hits {
+            let later = Hit {
+                t_ns: h.t_ns + gap_ns,
+                ..h.clone()
+            };
+            let solved = match p.push_solving_one_in(&later, 4) {
+                Ok(Output::Fix(_) | Output::NoFix(_)) => true,
+                Ok(Output::Pending(Pending::Shed)) => false,
+                _ => continue,
+            };
+            first_after.entry(h.emitter.clone()).or_insert(solved);
+        }
+        assert_eq!(first_after.len(), sc.vessels.len());
+        assert!(first_after.values().all(|&s| s), "{first_after:?}");
+    }
+
+    #[test]
     fn a_counterclockwise_radar_is_located_as_well_as_a_clockwise_one() {
         let (_, cw) = run(120.0, |_| {});
         let (fixes, ccw) = run(120.0, |sc| {
