@@ -633,14 +633,7 @@ impl EngineDriver {
                         break;
                     }
                     let wall_ns = wall_clock_ns();
-                    // Far behind (what is still queued after this batch): solve
-                    // fewer windows rather than drop hits on a full queue.
-                    self.engine.set_solve_one_in(crate::engine::solve_one_in(
-                        hits.len(),
-                        hits.max_capacity(),
-                        server.shed_from_queue_share,
-                        server.shed_max_one_in,
-                    ));
+                    self.pace_to_backlog(hits.len(), hits.max_capacity());
                     for hit in batch.drain(..) {
                         let transport = hit.transport;
                         self.handle(hit, wall_ns);
@@ -798,6 +791,25 @@ impl EngineDriver {
         // behind it: the next round writes it instead, freeing its replaced
         // vessels a few a step.
         self.engine.recycle(replaced);
+    }
+
+    /// Far behind (`backlog` still queued after this batch, of `capacity`):
+    /// solves fewer windows rather than drop hits on a full queue.
+    fn pace_to_backlog(&mut self, backlog: usize, capacity: usize) {
+        let server = &self.engine.config().server;
+        let one_in = crate::engine::solve_one_in(
+            backlog,
+            capacity,
+            server.shed_from_queue_share,
+            server.shed_max_one_in,
+        );
+        let was_shedding = self.engine.solving_one_in() > 1;
+        self.engine.set_solve_one_in(one_in);
+        match (was_shedding, one_in > 1) {
+            (false, true) => self.metrics.engines_shedding.inc(),
+            (true, false) => self.metrics.engines_shedding.dec(),
+            _ => {}
+        }
     }
 
     /// Hands the recorder a hit the pipeline saw and the line it led to.

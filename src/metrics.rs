@@ -56,6 +56,9 @@ pub struct Metrics {
     pub http_hit_requests: IntCounter,
     /// Sensors the integrity monitor currently leaves out (any engine shard).
     pub sensors_excluded: IntGauge,
+    /// Engines now solving fewer windows because they fell behind
+    /// ([`crate::engine::solve_one_in`]).
+    pub engines_shedding: IntGauge,
     /// Times a sensor was excluded by the integrity monitor.
     pub sensor_exclusions: IntCounter,
     /// Rows the recorder committed, by kind (`hit`, `fix`, `nofix`, `expiry`).
@@ -219,6 +222,10 @@ impl Metrics {
             http_hit_requests: reg!(IntCounter::new(
                 "http_hit_requests_total",
                 "POST /api/v1/hits requests."
+            )?),
+            engines_shedding: reg!(IntGauge::new(
+                "engines_shedding",
+                "Engines solving only some windows, being far behind (server.shed_from_queue_share)."
             )?),
             sensors_excluded: reg!(IntGauge::new(
                 "sensors_excluded",

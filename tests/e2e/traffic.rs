@@ -237,6 +237,8 @@ async fn an_engine_that_falls_behind_sheds_solves_and_loses_no_hit() {
     // At most three shed for each solved one (server.shed_max_one_in = 4).
     assert!(shed <= 3.0 * fixes + 30.0, "shed {shed}, fixes {fixes}");
     assert!(fixes > 300.0, "fixes {fixes}");
+    // Caught up once the queue is empty.
+    assert!(text.contains("\nbeamfix_engines_shedding 0\n"), "{text}");
     // The vessels' newest fixes are where the vessels were.
     for v in &traffic.scenario.vessels {
         let path = format!("/api/v1/vessels/{}", v.emitter.as_str());
