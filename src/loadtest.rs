@@ -48,6 +48,10 @@ pub struct FleetArgs {
     /// every window however far the engines fall behind.
     #[arg(long)]
     pub shed_from_queue_share: Option<f64>,
+    /// `server.shed_max_one_in` (default: the config's, 4): the fewest windows
+    /// an engine far behind solves, one in this many.
+    #[arg(long)]
+    pub shed_max_one_in: Option<u32>,
 }
 
 impl FleetArgs {
@@ -563,6 +567,13 @@ fn traffic(
             "--shed-from-queue-share must be above 0 and at most 1"
         );
         config.server.shed_from_queue_share = share;
+    }
+    if let Some(one_in) = args.shed_max_one_in {
+        anyhow::ensure!(
+            (1..=64).contains(&one_in),
+            "--shed-max-one-in must be between 1 and 64"
+        );
+        config.server.shed_max_one_in = one_in;
     }
     if args.unsigned {
         config.auth.allow_unauthenticated = true;

@@ -48,8 +48,9 @@ proptest! {
 
     #[test]
     fn noiseless_round_trip_recovers_the_position_to_a_micrometre(
-        n in 4usize..8,
-        jitter in proptest::collection::vec(-1.0f64..1.0, 8),
+        // Up to 12 sensors: beyond the paper method's 8 held inline.
+        n in 4usize..13,
+        jitter in proptest::collection::vec(-1.0f64..1.0, 12),
         r in 0.0f64..600.0,
         bearing in 0.0f64..std::f64::consts::TAU,
         period_s in 1.2f64..3.0,

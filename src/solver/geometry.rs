@@ -23,7 +23,15 @@ pub fn bearing(from: Vector2<f64>, to: Vector2<f64>) -> f64 {
 /// `x` wrapped into [0, period).
 #[must_use]
 pub fn wrap_positive(x: f64, period: f64) -> f64 {
-    let r = x.rem_euclid(period);
+    // Within a period either side, the result rem_euclid gives, without the
+    // software fmod it calls (a third of the paper method's circle).
+    let r = if x >= 0.0 && x < period {
+        x
+    } else if x < 0.0 && x > -period {
+        x + period
+    } else {
+        x.rem_euclid(period)
+    };
     // rem_euclid can return `period` itself for tiny negative inputs.
     if r >= period {
         0.0
@@ -317,6 +325,49 @@ pub fn is_proper_angle(x: f64, margin: f64) -> bool {
 mod tests {
     use super::*;
     use approx::assert_abs_diff_eq;
+
+    /// `wrap_positive` as it was before its fast path: rem_euclid alone.
+    fn wrap_positive_by_rem_euclid(x: f64, period: f64) -> f64 {
+        let r = x.rem_euclid(period);
+        if r >= period {
+            0.0
+        } else {
+            r
+        }
+    }
+
+    #[test]
+    fn wrapping_within_a_period_either_side_gives_rem_euclids_bits() {
+        let period: f64 = 2.000_021_544_851_271_5;
+        let edges = [
+            0.0,
+            -0.0,
+            1e-300,
+            -1e-300,
+            -1e-17,
+            period,
+            -period,
+            period.next_down(),
+            -period.next_down(),
+            period.next_up(),
+            -period.next_up(),
+            3.5 * period,
+            -7.25 * period,
+            f64::NAN,
+            f64::INFINITY,
+        ];
+        let spread = (0..20_000).map(|i| (f64::from(i) / 2_000.0 - 5.0) * period * 1.000_1);
+        for x in edges.into_iter().chain(spread) {
+            let (got, want) = (
+                wrap_positive(x, period),
+                wrap_positive_by_rem_euclid(x, period),
+            );
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "x {x:e}: {got:e} against {want:e}"
+            );
+        }
+    }
 
     #[test]
     fn bearing_is_clockwise_from_north() {

@@ -24,6 +24,7 @@
 use std::f64::consts::TAU;
 
 use nalgebra::{Matrix2, Vector2};
+use smallvec::SmallVec;
 
 use super::geometry::{is_proper_angle, swept_angle};
 use super::{
@@ -157,6 +158,52 @@ enum Variant {
     Printed,
 }
 
+impl Variant {
+    /// The circle through the sensors of `a` and `b`, from their hits' swept angle.
+    fn circle(self, a: &Observation, b: &Observation, period_s: f64) -> Option<Circle> {
+        let alpha = swept_angle(b.t_s - a.t_s, period_s);
+        match self {
+            Self::Corrected => circle(a.pos_m, b.pos_m, alpha),
+            Self::Printed => circle_as_printed(a.pos_m, b.pos_m, alpha),
+        }
+    }
+
+    /// The pair of `a` and `b`: its circle and timing sigma.
+    fn pair(self, a: &Observation, b: &Observation, period_s: f64) -> Option<Pair> {
+        Some(Pair {
+            circle: self.circle(a, b, period_s)?,
+            sigma_tau_s: a.sigma_s.hypot(b.sigma_s),
+        })
+    }
+
+    fn pair_covariance(
+        self,
+        [a, b]: [&Observation; 2],
+        pair: &Pair,
+        v: Vector2<f64>,
+        period_s: f64,
+    ) -> Matrix2<f64> {
+        let (circle, sigma_tau_s) = (&pair.circle, pair.sigma_tau_s);
+        match self {
+            Self::Corrected => pair_covariance(a.pos_m, b.pos_m, circle, v, sigma_tau_s, period_s),
+            Self::Printed => {
+                pair_covariance_as_printed(a.pos_m, b.pos_m, circle, v, sigma_tau_s, period_s)
+            }
+        }
+    }
+}
+
+/// What a trio needs of one of its two pairs of hits.
+struct Pair {
+    circle: Circle,
+    /// `sqrt(sigma_i^2 + sigma_j^2)` (s).
+    sigma_tau_s: f64,
+}
+
+/// Inline room for the pairs and trios of a rotation of up to this many
+/// sensors (more spill to the heap).
+const INLINE_SENSORS: usize = 8;
+
 /// One trio's fix and fused covariance, or `None` for a degenerate trio.
 #[must_use]
 pub fn trio_fix(
@@ -165,27 +212,24 @@ pub fn trio_fix(
     k: &Observation,
     period_s: f64,
 ) -> Option<(Vector2<f64>, Matrix2<f64>)> {
-    trio_fix_with(i, j, k, period_s, Variant::Corrected)
+    let variant = Variant::Corrected;
+    let ij = variant.pair(i, j, period_s)?;
+    let jk = variant.pair(j, k, period_s)?;
+    trio_fix_on([i, j, k], [&ij, &jk], period_s, variant)
 }
 
-fn trio_fix_with(
-    i: &Observation,
-    j: &Observation,
-    k: &Observation,
+/// The fix of trio `i, j, k` and its fused covariance, given its pairs `i, j`
+/// and `j, k` (which a cycle of trios shares with its neighbours, so each is
+/// made once).
+fn trio_fix_on(
+    [i, j, k]: [&Observation; 3],
+    [ij, jk]: [&Pair; 2],
     period_s: f64,
     variant: Variant,
 ) -> Option<(Vector2<f64>, Matrix2<f64>)> {
-    let (circle_fn, cov_fn): (fn(_, _, _) -> _, fn(_, _, _, _, _, _) -> _) = match variant {
-        Variant::Corrected => (circle, pair_covariance),
-        Variant::Printed => (circle_as_printed, pair_covariance_as_printed),
-    };
-    let c_ij = circle_fn(i.pos_m, j.pos_m, swept_angle(j.t_s - i.t_s, period_s))?;
-    let c_jk = circle_fn(j.pos_m, k.pos_m, swept_angle(k.t_s - j.t_s, period_s))?;
-    let v = second_intersection(&c_ij, &c_jk, j.pos_m)?;
-    let s_ij = i.sigma_s.hypot(j.sigma_s);
-    let s_jk = j.sigma_s.hypot(k.sigma_s);
-    let u_ij = cov_fn(i.pos_m, j.pos_m, &c_ij, v, s_ij, period_s);
-    let u_jk = cov_fn(j.pos_m, k.pos_m, &c_jk, v, s_jk, period_s);
+    let v = second_intersection(&ij.circle, &jk.circle, j.pos_m)?;
+    let u_ij = variant.pair_covariance([i, j], ij, v, period_s);
+    let u_jk = variant.pair_covariance([j, k], jk, v, period_s);
     // Product of Gaussians: (U_ij^-1 + U_jk^-1)^-1, as the corrected fusion rule.
     let info = u_ij.try_inverse()? + u_jk.try_inverse()?;
     Some((v, info))
@@ -238,11 +282,20 @@ fn solve_with(
         period_from_window(window.obs, window.period_s)
     };
     let n = sweep.len();
-    let trios = if n == 3 { 1 } else { n };
-    let mut fixes: Vec<(Vector2<f64>, Matrix2<f64>)> = Vec::with_capacity(trios);
+    // Trio `a` is hits `a, a+1, a+2` (cyclically) and uses pairs `a` and
+    // `a+1`: each pair's circle is made once for its two trios.
+    let (trios, pairs) = if n == 3 { (1, 2) } else { (n, n) };
+    let pairs: SmallVec<[Option<Pair>; INLINE_SENSORS]> = (0..pairs)
+        .map(|a| variant.pair(&sweep[a], &sweep[(a + 1) % n], period_s))
+        .collect();
+    let mut fixes: SmallVec<[(Vector2<f64>, Matrix2<f64>); INLINE_SENSORS]> =
+        SmallVec::with_capacity(trios);
     for a in 0..trios {
-        let (i, j, k) = (&sweep[a], &sweep[(a + 1) % n], &sweep[(a + 2) % n]);
-        if let Some((v, info)) = trio_fix_with(i, j, k, period_s, variant) {
+        let (Some(ij), Some(jk)) = (&pairs[a], &pairs[(a + 1) % pairs.len()]) else {
+            continue;
+        };
+        let hits = [&sweep[a], &sweep[(a + 1) % n], &sweep[(a + 2) % n]];
+        if let Some((v, info)) = trio_fix_on(hits, [ij, jk], period_s, variant) {
             if info.iter().all(|x| x.is_finite()) {
                 fixes.push((v, info));
             }
