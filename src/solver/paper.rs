@@ -176,6 +176,7 @@ impl Variant {
         })
     }
 
+    /// The covariance (m^2) the pair of `a` and `b` gives the trio's fix `v`.
     fn pair_covariance(
         self,
         [a, b]: [&Observation; 2],
