@@ -124,7 +124,7 @@ impl Store {
         engine_shards: usize,
         started_wall_ns: i64,
     ) -> Result<Self, RecordingError> {
-        let conn = Connection::open(path)?;
+        let mut conn = Connection::open(path)?;
         // Incremental auto-vacuum lets size retention give pages back to the file
         // system; it only takes effect before the first table is created.
         conn.execute_batch("PRAGMA auto_vacuum = INCREMENTAL;")?;
@@ -146,11 +146,15 @@ impl Store {
             )?;
         }
         if check_version(&conn)? == SCHEMA_VERSION_BEFORE_SHEDDING {
-            // Its hits were all recorded with every window solved.
-            conn.execute_batch(
+            // Its hits were all recorded with every window solved. The column
+            // and the version in one transaction, so that a writer stopped
+            // between the two leaves a version-1 file, not a half-migrated one.
+            let tx = conn.transaction()?;
+            tx.execute_batch(
                 "ALTER TABLE hits ADD COLUMN solve_one_in INTEGER NOT NULL DEFAULT 1;",
             )?;
-            conn.execute("UPDATE schema_version SET version = ?1", [SCHEMA_VERSION])?;
+            tx.execute("UPDATE schema_version SET version = ?1", [SCHEMA_VERSION])?;
+            tx.commit()?;
         }
         conn.execute(
             "INSERT INTO runs (started_wall_ns, beamfix_version, engine_shards, config_toml)
