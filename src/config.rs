@@ -536,6 +536,32 @@ pub struct Config {
     pub api: crate::api_access::ApiConfig,
 }
 
+/// `server.shed_from_queue_share`, if in range: above 0, at most 1 (never shed).
+pub fn checked_shed_from_queue_share(share: f64) -> Result<f64, ConfigError> {
+    if share > 0.0 && share <= 1.0 {
+        Ok(share)
+    } else {
+        Err(ConfigError::OutOfRange {
+            key: "server.shed_from_queue_share",
+            requirement: "above 0 and at most 1 (1: never shed)",
+            value: share,
+        })
+    }
+}
+
+/// `server.shed_max_one_in`, if in range: 1 to 64.
+pub fn checked_shed_max_one_in(one_in: u32) -> Result<u32, ConfigError> {
+    if (1..=64).contains(&one_in) {
+        Ok(one_in)
+    } else {
+        Err(ConfigError::OutOfRange {
+            key: "server.shed_max_one_in",
+            requirement: "between 1 and 64",
+            value: f64::from(one_in),
+        })
+    }
+}
+
 fn check_positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
@@ -902,27 +928,8 @@ impl ServerConfig {
             http_addr: raw.http_addr,
             metrics_addr: raw.metrics_addr,
             hit_queue_capacity: at_least_one("server.hit_queue_capacity", raw.hit_queue_capacity)?,
-            shed_from_queue_share: if raw.shed_from_queue_share > 0.0
-                && raw.shed_from_queue_share <= 1.0
-            {
-                raw.shed_from_queue_share
-            } else {
-                return Err(ConfigError::OutOfRange {
-                    key: "server.shed_from_queue_share",
-                    requirement: "above 0 and at most 1 (1: never shed)",
-                    value: raw.shed_from_queue_share,
-                });
-            },
-            shed_max_one_in: match raw.shed_max_one_in {
-                n @ 1..=64 => n,
-                n => {
-                    return Err(ConfigError::OutOfRange {
-                        key: "server.shed_max_one_in",
-                        requirement: "between 1 and 64",
-                        value: f64::from(n),
-                    })
-                }
-            },
+            shed_from_queue_share: checked_shed_from_queue_share(raw.shed_from_queue_share)?,
+            shed_max_one_in: checked_shed_max_one_in(raw.shed_max_one_in)?,
             engine_shards: match raw.engine_shards {
                 0..=64 => resolve_engine_shards(raw.engine_shards),
                 n => {

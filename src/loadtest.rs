@@ -562,18 +562,12 @@ fn traffic(
     anyhow::ensure!(args.shards <= 64, "--shards must be 0 (auto) or 1 to 64");
     config.server.engine_shards = args.engine_shards();
     if let Some(share) = args.shed_from_queue_share {
-        anyhow::ensure!(
-            share > 0.0 && share <= 1.0,
-            "--shed-from-queue-share must be above 0 and at most 1"
-        );
-        config.server.shed_from_queue_share = share;
+        config.server.shed_from_queue_share = crate::config::checked_shed_from_queue_share(share)
+            .context("--shed-from-queue-share")?;
     }
     if let Some(one_in) = args.shed_max_one_in {
-        anyhow::ensure!(
-            (1..=64).contains(&one_in),
-            "--shed-max-one-in must be between 1 and 64"
-        );
-        config.server.shed_max_one_in = one_in;
+        config.server.shed_max_one_in =
+            crate::config::checked_shed_max_one_in(one_in).context("--shed-max-one-in")?;
     }
     if args.unsigned {
         config.auth.allow_unauthenticated = true;

@@ -680,6 +680,15 @@ mod tests {
             assert!(between.iter().all(|&n| n == 2), "{emitter}: {o}");
             assert!(*last <= 2, "{emitter}: {o}");
         }
+        // The figures of docs/performance.md, nineteenth session (`cargo test
+        // --release --lib -- shedding_solves_one_in_n --nocapture`).
+        eprintln!(
+            "one window in 3: {} fixes, RMS {:.3} m; every window: {} fixes, RMS {:.3} m",
+            shed_errors.len(),
+            rms(&shed_errors),
+            every_errors.len(),
+            rms(&every_errors)
+        );
         assert!(shed_errors.len() * 3 <= every_errors.len() + 3 * outcomes.len());
         assert!(shed_errors.len() * 3 + 9 >= every_errors.len());
         assert!(

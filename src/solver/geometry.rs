@@ -24,8 +24,8 @@ pub fn bearing(from: Vector2<f64>, to: Vector2<f64>) -> f64 {
 #[must_use]
 pub fn wrap_positive(x: f64, period: f64) -> f64 {
     // Within a period either side, the result rem_euclid gives, without the
-    // software fmod it calls (an eighth of the paper method's circle;
-    // docs/performance.md, twentieth session).
+    // software fmod it calls (6.4 M of `locate --method paper`'s 467 M
+    // instructions over 30,000 hits; docs/performance.md, twentieth session).
     let r = if x >= 0.0 && x < period {
         x
     } else if x < 0.0 && x > -period {
