@@ -266,31 +266,18 @@ impl App {
         for (shard, hit_rx) in hit_rxs.into_iter().enumerate() {
             let (snapshot_tx, snapshot_rx) = watch::channel(Arc::new(Snapshot::default()));
             snapshot_rxs.push(snapshot_rx);
-            let driver = EngineDriver {
-                engine: Engine::new(config.clone()),
-                views: views.clone(),
-                events: self.events.clone(),
-                snapshots: snapshot_tx,
-                local: LocalSeries::new(&metrics),
-                metrics: metrics.clone(),
-                clock,
-                active_reported: 0,
-                evicted_reported: 0,
-                // Every engine publishes a first snapshot at once, before its
-                // ticks (which are spread over the interval) begin.
-                snapshot_due: true,
-                expire_more: false,
-                stepped_at: Instant::now(),
-                // The engines' snapshot rounds take turns rather than all
-                // starting at the same tick.
-                snapshot_phase: config
-                    .server
-                    .snapshot_interval
-                    .mul_f64(shard as f64 / config.server.engine_shards.max(1) as f64),
-                recorder: recorder.clone(),
-                shard: u16::try_from(shard).unwrap_or(u16::MAX),
-                seq: 0,
-            };
+            let driver = EngineDriver::new(
+                &config,
+                shard,
+                snapshot_tx,
+                EngineOutlets {
+                    views: views.clone(),
+                    events: self.events.clone(),
+                    metrics: metrics.clone(),
+                    clock,
+                    recorder: recorder.clone(),
+                },
+            );
             // Solving is CPU-bound: each engine gets a thread of its own rather
             // than a runtime worker, so it never delays the socket tasks and the
             // kernel schedules it fairly against them (or, with
@@ -600,7 +587,58 @@ struct EngineDriver {
     seq: u64,
 }
 
+/// Where an engine's results go, the same for every engine.
+struct EngineOutlets {
+    views: Views,
+    events: broadcast::Sender<Arc<StreamEvent>>,
+    metrics: Metrics,
+    clock: Clock,
+    recorder: Option<crate::recording::Recorder>,
+}
+
 impl EngineDriver {
+    /// The driver of engine `shard` of `config.server.engine_shards`, which
+    /// publishes its snapshots to `snapshots`.
+    fn new(
+        config: &Arc<Config>,
+        shard: usize,
+        snapshots: watch::Sender<Arc<Snapshot>>,
+        outlets: EngineOutlets,
+    ) -> Self {
+        let EngineOutlets {
+            views,
+            events,
+            metrics,
+            clock,
+            recorder,
+        } = outlets;
+        Self {
+            engine: Engine::new(config.clone()),
+            views,
+            events,
+            snapshots,
+            local: LocalSeries::new(&metrics),
+            metrics,
+            clock,
+            active_reported: 0,
+            evicted_reported: 0,
+            // Every engine publishes a first snapshot at once, before its
+            // ticks (which are spread over the interval) begin.
+            snapshot_due: true,
+            expire_more: false,
+            stepped_at: Instant::now(),
+            // The engines' snapshot rounds take turns rather than all
+            // starting at the same tick.
+            snapshot_phase: config
+                .server
+                .snapshot_interval
+                .mul_f64(shard as f64 / config.server.engine_shards.max(1) as f64),
+            recorder,
+            shard: u16::try_from(shard).unwrap_or(u16::MAX),
+            seq: 0,
+        }
+    }
+
     /// Runs until every sender of the queue is gone (the sources stopped), so the
     /// queue is drained on shutdown.
     async fn run(mut self, mut hits: mpsc::Receiver<IngestHit>) {
@@ -1028,5 +1066,61 @@ async fn log_tracks(
             drms_m = format_args!("{:.2}", num("drms_m")),
             "vessel"
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn driver(config: &Arc<Config>, shard: usize, metrics: &Metrics) -> EngineDriver {
+        let (events, _) = broadcast::channel(16);
+        let (snapshots, _) = watch::channel(Arc::new(Snapshot::default()));
+        EngineDriver::new(
+            config,
+            shard,
+            snapshots,
+            EngineOutlets {
+                views: Views::new(config.clone()),
+                events,
+                metrics: metrics.clone(),
+                clock: Clock::new(),
+                recorder: None,
+            },
+        )
+    }
+
+    #[test]
+    fn the_shedding_gauge_counts_each_engine_behind_once_until_it_catches_up() {
+        let config = Arc::new(Config::embedded_default().expect("config"));
+        let server = &config.server;
+        assert!(
+            (server.shed_from_queue_share - 0.5).abs() < 1e-12,
+            "the default share"
+        );
+        let metrics = Metrics::new().expect("metrics");
+        let (mut a, mut b) = (driver(&config, 0, &metrics), driver(&config, 1, &metrics));
+        let capacity = 1000;
+        let shedding = || metrics.engines_shedding.get();
+
+        // A backlog short of half the queue: every window solved.
+        a.pace_to_backlog(500, capacity);
+        assert_eq!((shedding(), a.engine.solving_one_in()), (0, 1));
+        // Past half: the engine sheds, and counts once however deep it gets.
+        a.pace_to_backlog(501, capacity);
+        assert_eq!((shedding(), a.engine.solving_one_in()), (1, 2));
+        a.pace_to_backlog(999, capacity);
+        assert_eq!(shedding(), 1);
+        assert_eq!(a.engine.solving_one_in(), server.shed_max_one_in);
+        // A second engine behind counts too.
+        b.pace_to_backlog(800, capacity);
+        assert_eq!(shedding(), 2);
+        // Caught up: it lets go, once.
+        a.pace_to_backlog(0, capacity);
+        assert_eq!((shedding(), a.engine.solving_one_in()), (1, 1));
+        a.pace_to_backlog(100, capacity);
+        assert_eq!(shedding(), 1);
+        b.pace_to_backlog(500, capacity);
+        assert_eq!((shedding(), b.engine.solving_one_in()), (0, 1));
     }
 }
