@@ -10,7 +10,8 @@
 # stop early by creating the file STOP (default /tmp/locate-spells.stop).
 # Usage: docs/scripts/locate-spells.sh BINARY HITS UNTIL_HH:MM [PAUSE_S] [STOP]
 # Make HITS with: BINARY bench locate --write-hits fleet.ndjson (140,056 lines).
-# Figures: docs/performance.md, twenty-first session.
+# Tables from its output: docs/scripts/locate-spells-summary.py. Figures:
+# docs/performance.md, twenty-first session.
 set -euo pipefail
 bin=$1 hits=$2 until=$3 pause_s=${4:-210} stop=${5:-/tmp/locate-spells.stop}
 here=$(dirname "$0")
